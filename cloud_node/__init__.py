@@ -1,0 +1,1 @@
+"""The cloud controller: Pinocchio model, controllers, drift compensation and the cloud core."""

@@ -1,0 +1,41 @@
+"""Cartesian PD controller, paper eq. 16: ``tau_c = J^T (K_p (x_ref - x) + K_d (xd_ref - J dq))``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cloud_node.model import PinocchioModel
+from common.config import AXES, ControllerSection
+
+
+class CartesianPD:
+    """PD on the tool position over the task ``axes`` (e.g. "xz" for a planar arm).
+
+    kp [N/m], kd [N·s/m]: shape (len(axes),); axes off the task get no stiffness and no damping. After ``compute``: ``x`` is the tool position [m],
+    shape (3,), and ``damping_power`` [W] is ``xd^T K_d xd`` with ``xd = J dq``, the controller's
+    own dissipation (its passivity excess, eq. 22).
+    """
+
+    def __init__(self, model: PinocchioModel, axes: str, kp: np.ndarray, kd: np.ndarray) -> None:
+        self.model = model
+        # gains over all three axes, zero off the task: no row selection in the loop
+        rows = [AXES.index(a) for a in axes]
+        self.kp = np.zeros(3)
+        self.kd = np.zeros(3)
+        self.kp[rows] = np.asarray(kp, dtype=float).reshape(len(axes))
+        self.kd[rows] = np.asarray(kd, dtype=float).reshape(len(axes))
+        self.x = np.zeros(3)
+        self.damping_power = 0.0
+
+    @classmethod
+    def from_config(cls, cfg: ControllerSection, model: PinocchioModel) -> "CartesianPD":
+        return cls(model, cfg.axes, cfg.gain("kp"), cfg.gain("kd"))
+
+    def compute(self, q: np.ndarray, dq: np.ndarray, x_ref: np.ndarray, xd_ref: np.ndarray) -> np.ndarray:
+        """Torque [N·m], shape (n,), at joints q [rad], dq [rad/s]; x_ref [m], xd_ref [m/s], shape (3,)."""
+        x, jac = self.model.tool_kinematics(q)
+        j = jac[:3]
+        xd = j @ dq
+        self.x = x
+        self.damping_power = float(xd @ (self.kd * xd))
+        return j.T @ (self.kp * (x_ref - x) + self.kd * (xd_ref - xd))

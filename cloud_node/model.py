@@ -1,0 +1,36 @@
+"""The cloud's kinematic model: Pinocchio built from the same MJCF that the robot's MuJoCo loads."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from common.errors import ConfigError
+
+
+class PinocchioModel:
+    """Forward kinematics and the tool Jacobian of ``site`` (a frame of the MJCF model)."""
+
+    def __init__(self, model_path: str | Path, site: str) -> None:
+        try:
+            self.model = pin.buildModelFromMJCF(str(model_path))
+        except Exception as exc:  # pinocchio raises its own C++ exception types
+            raise ConfigError(f"robot.model '{model_path}': Pinocchio cannot load it: {exc}") from None
+        if self.model.nq != self.model.nv:
+            raise ConfigError(f"robot.model '{model_path}': nq={self.model.nq} != nv={self.model.nv}")
+        if not self.model.existFrame(site):
+            names = [f.name for f in self.model.frames]
+            raise ConfigError(f"robot.site '{site}' is not a Pinocchio frame; frames: {', '.join(names)}")
+        self.n = self.model.nq
+        self.frame_id = self.model.getFrameId(site)
+        self.data = self.model.createData()
+
+    def tool_kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool position [m], shape (3,), and its world-aligned Jacobian [m/rad], shape (6, n) (linear rows first)."""
+        m, d = self.model, self.data
+        pin.forwardKinematics(m, d, q)
+        x = pin.updateFramePlacement(m, d, self.frame_id).translation.copy()
+        jac = pin.computeFrameJacobian(m, d, q, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        return x, jac

@@ -1,0 +1,118 @@
+"""Packet codec: state (robot -> cloud) and command (cloud -> robot) packets, msgpack-encoded.
+
+Wire format: a msgpack array ``[version, kind, seq, t_ns, echo_seq, echo_t_ns, e_in, *vectors]``.
+Vectors travel as little-endian float64 bytes, so a peer in any language reads them without a
+schema. ``decode`` either returns a packet or raises :class:`RemoteError`, never anything else.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import msgpack
+import numpy as np
+
+from common.errors import RemoteError
+
+PROTOCOL_VERSION = 1
+KIND_STATE = 1
+KIND_COMMAND = 2
+_F64 = np.dtype("<f8")
+_HEADER = 7  # version, kind, seq, t_ns, echo_seq, echo_t_ns, e_in
+_FIELDS = {KIND_STATE: _HEADER + 2, KIND_COMMAND: _HEADER + 1}  # kind -> array length
+
+
+class StatePacket(NamedTuple):
+    """Robot -> cloud.
+
+    seq: sender's sequence number, starts at 0. t_ns: sender clock [ns].
+    echo_seq / echo_t_ns: the newest command seq seen and its sender time (-1 if none), for RTT.
+    e_in: robot port's cumulative input energy E1_in [J].
+    dq: robot joint velocity [rad/s], shape (n,). q: robot joint position [rad], shape (n,).
+    """
+
+    seq: int
+    t_ns: int
+    echo_seq: int
+    echo_t_ns: int
+    e_in: float
+    dq: np.ndarray
+    q: np.ndarray
+
+
+class CommandPacket(NamedTuple):
+    """Cloud -> robot.
+
+    seq, t_ns, echo_seq, echo_t_ns: as in :class:`StatePacket` (echo of the newest state).
+    e_in: cloud port's cumulative input energy E2_in [J].
+    tau: commanded joint torque without gravity [N·m], shape (n,).
+    """
+
+    seq: int
+    t_ns: int
+    echo_seq: int
+    echo_t_ns: int
+    e_in: float
+    tau: np.ndarray
+
+
+Packet = StatePacket | CommandPacket
+
+
+def _vec(a: np.ndarray) -> bytes:
+    return (a if a.dtype == _F64 else a.astype(_F64)).tobytes()
+
+
+def encode(packet: Packet) -> bytes:
+    """Encode a packet to bytes."""
+    head = [packet.seq, packet.t_ns, packet.echo_seq, packet.echo_t_ns, float(packet.e_in)]
+    if isinstance(packet, StatePacket):
+        return msgpack.packb([PROTOCOL_VERSION, KIND_STATE, *head, _vec(packet.dq), _vec(packet.q)])
+    return msgpack.packb([PROTOCOL_VERSION, KIND_COMMAND, *head, _vec(packet.tau)])
+
+
+class Decoder:
+    """Decodes packets for a fixed number of joints ``n_dof`` and validates every field."""
+
+    def __init__(self, n_dof: int) -> None:
+        if n_dof < 1:
+            raise ValueError(f"n_dof must be >= 1, got {n_dof}")
+        self.n_dof = n_dof
+        self._vec_bytes = 8 * n_dof
+
+    def decode(self, data: bytes) -> Packet:
+        """Return the packet in ``data`` or raise :class:`RemoteError` saying what is wrong."""
+        try:
+            obj = msgpack.unpackb(data)
+        except Exception as exc:  # msgpack raises many types on garbage; all mean the same here
+            raise RemoteError(f"undecodable packet: {type(exc).__name__}") from None
+        if type(obj) is not list or len(obj) < 2:
+            raise RemoteError("packet is not a msgpack array with a header")
+        version, kind = obj[0], obj[1]
+        if type(version) is not int or version != PROTOCOL_VERSION:
+            raise RemoteError(f"protocol version {version!r}, expected {PROTOCOL_VERSION}")
+        if type(kind) is not int or kind not in _FIELDS:
+            raise RemoteError(f"unknown packet kind {kind!r}")
+        if len(obj) != _FIELDS[kind]:
+            raise RemoteError(f"packet kind {kind} has {len(obj)} fields, expected {_FIELDS[kind]}")
+        seq, t_ns, echo_seq, echo_t_ns, e_in = obj[2:_HEADER]
+        if not (type(seq) is int and type(t_ns) is int and type(echo_seq) is int and type(echo_t_ns) is int
+                and seq >= 0 and echo_seq >= -1):
+            raise RemoteError(f"bad integer header fields: seq={seq!r} t_ns={t_ns!r} "
+                              f"echo_seq={echo_seq!r} echo_t_ns={echo_t_ns!r}")
+        if type(e_in) is not float or not 0.0 <= e_in < math.inf:  # NaN fails the comparison
+            raise RemoteError(f"field e_in is not a finite non-negative float: {e_in!r}")
+        first = self._vector(0, obj[_HEADER])
+        if kind == KIND_STATE:
+            return StatePacket(seq, t_ns, echo_seq, echo_t_ns, e_in, first, self._vector(1, obj[_HEADER + 1]))
+        return CommandPacket(seq, t_ns, echo_seq, echo_t_ns, e_in, first)
+
+    def _vector(self, index: int, value: object) -> np.ndarray:
+        if type(value) is not bytes or len(value) != self._vec_bytes:
+            size = len(value) if isinstance(value, (bytes, str, list)) else type(value).__name__
+            raise RemoteError(f"vector {index} must be {self._vec_bytes} bytes ({self.n_dof} float64), got {size}")
+        vec = np.frombuffer(value, dtype=_F64)
+        if not np.isfinite(vec).all():
+            raise RemoteError(f"vector {index} holds non-finite numbers")
+        return vec

@@ -1,0 +1,381 @@
+"""Typed scenario configuration, loaded from TOML files (bundled presets live in ``configs/``).
+
+Every section is a frozen dataclass validated at construction. Unknown keys are rejected with a
+close-match suggestion, bad values with the valid choices. All of it raises :class:`ConfigError`.
+
+Layering: file -> variant (``no-tdpa`` | ``baseline`` | ``modified``) -> ``--set KEY=VALUE`` overrides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass, field
+from importlib.util import find_spec
+from pathlib import Path
+import tomllib
+import types
+import typing
+from typing import Any, Mapping
+
+import numpy as np
+
+from common.errors import ConfigError
+
+VARIANTS: tuple[str, ...] = ("no-tdpa", "baseline", "modified")
+# What each variant sets in [tdpa]: the published framework before the paper is "baseline".
+VARIANT_SETTINGS: dict[str, dict[str, bool]] = {
+    "no-tdpa": {"enabled": False, "drift_compensation": False, "shortage": False},
+    "baseline": {"enabled": True, "drift_compensation": False, "shortage": False},
+    "modified": {"enabled": True, "drift_compensation": True, "shortage": True},
+}
+SCHEMES: tuple[str, ...] = ("energy",)
+CONTROLLERS: tuple[str, ...] = ("cartesian_pd",)
+DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")
+DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
+REFERENCE_KINDS: tuple[str, ...] = ("point",)
+AXES = "xyz"
+
+
+def _choice(value: str, choices: tuple[str, ...], key: str) -> None:
+    if value not in choices:
+        hint = difflib.get_close_matches(value, choices, n=1)
+        extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+        raise ConfigError(f"{key} = '{value}' is not valid{extra}; choose one of: {', '.join(choices)}")
+
+
+def _positive(value: float, key: str, *, allow_zero: bool = False) -> None:
+    if not (value >= 0 if allow_zero else value > 0) or not np.isfinite(value):
+        raise ConfigError(f"{key} = {value} must be {'>= 0' if allow_zero else '> 0'} and finite")
+
+
+@dataclass(frozen=True)
+class ScenarioSection:
+    """name; duration_s [s] simulated; ts_s [s] control period; seed for the channel models."""
+
+    name: str = "unnamed"
+    description: str = ""
+    duration_s: float = 10.0
+    ts_s: float = 0.001
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _positive(self.duration_s, "duration_s")
+        _positive(self.ts_s, "ts_s")
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration_s / self.ts_s))
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    """model: MJCF file (a bundled name in robot_node/models or a path); site: tool site name;
+    q0 [rad]: initial joints (empty = keyframe ``keyframe`` or zeros);
+    max_joint_speed_rad_s [rad/s]: a run whose joint speed norm |dq_r| exceeds this is declared diverged."""
+
+    model: str = "planar2dof.xml"
+    site: str = "tool"
+    keyframe: str = "home"
+    q0: tuple[float, ...] = ()
+    max_joint_speed_rad_s: float = 20.0
+
+    def __post_init__(self) -> None:
+        _positive(self.max_joint_speed_rad_s, "max_joint_speed_rad_s")
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    """name: controller by name; axes: task axes of the tool position, e.g. "xyz" or "xz";
+    kp [N/m] and kd [N·s/m] per task axis (one value broadcasts)."""
+
+    name: str = "cartesian_pd"
+    axes: str = "xyz"
+    kp: tuple[float, ...] = (500.0,)
+    kd: tuple[float, ...] = (40.0,)
+
+    def __post_init__(self) -> None:
+        _choice(self.name, CONTROLLERS, "name")
+        if not self.axes or any(a not in AXES for a in self.axes) or len(set(self.axes)) != len(self.axes):
+            raise ConfigError(f"axes = '{self.axes}' must be distinct letters from 'xyz'")
+        for key in ("kp", "kd"):
+            gains = getattr(self, key)
+            if len(gains) not in (1, len(self.axes)):
+                raise ConfigError(f"{key} needs 1 or {len(self.axes)} values, got {len(gains)}")
+            for g in gains:
+                _positive(g, f"{key}")
+
+    def gain(self, key: str) -> np.ndarray:
+        """kp or kd as a vector over the task axes, shape (len(axes),)."""
+        return np.broadcast_to(np.asarray(getattr(self, key), dtype=float), (len(self.axes),)).copy()
+
+
+@dataclass(frozen=True)
+class ReferenceSection:
+    """kind: "point" (regulation); point [m]: the target tool position in world coordinates, shape (3,)."""
+
+    kind: str = "point"
+    point: tuple[float, ...] = (0.5, 0.0, 0.5)
+
+    def __post_init__(self) -> None:
+        _choice(self.kind, REFERENCE_KINDS, "kind")
+        if len(self.point) != 3:
+            raise ConfigError(f"point needs 3 values [m], got {len(self.point)}")
+
+
+@dataclass(frozen=True)
+class TdpaSection:
+    """Channel passivation.
+
+    scheme: by name ("energy"). enabled: PO/PC active (false: observe only).
+    drift_compensation (eq. 20) with method "velocity" (eq. 21) or "position" (q_c - q_rd);
+    k_pos [1/s]: drift gain, a scalar, a diagonal (n,) or a full (n, n) matrix; I - ts*K_pos must be Schur.
+    shortage: passivity-shortage augmentation (eq. 24) with share eta in [0, 1].
+    epsilon: gate on |v|^2 or |f|^2 below which the PC does not divide.
+    """
+
+    scheme: str = "energy"
+    enabled: bool = True
+    drift_compensation: bool = True
+    drift: str = "velocity"
+    k_pos: tuple[Any, ...] = (5.0,)
+    shortage: bool = True
+    eta: float = 0.6
+    epsilon: float = 1e-14
+
+    def __post_init__(self) -> None:
+        _choice(self.scheme, SCHEMES, "scheme")
+        _choice(self.drift, DRIFT_METHODS, "drift")
+        if not 0.0 <= self.eta <= 1.0:
+            raise ConfigError(f"eta = {self.eta} must lie in [0, 1] (paper eq. 25)")
+        _positive(self.epsilon, "epsilon", allow_zero=True)
+        rows = [r if isinstance(r, tuple) else None for r in self.k_pos]
+        if any(r is not None for r in rows) and (any(r is None for r in rows) or any(len(r) != len(rows) for r in rows)):
+            raise ConfigError("k_pos must be a scalar, a list (diagonal) or a square list of lists")
+
+    def k_pos_matrix(self, n: int) -> np.ndarray:
+        """K_pos as an (n, n) matrix [1/s]."""
+        k = np.asarray(self.k_pos, dtype=float)
+        if k.ndim == 2:
+            if k.shape != (n, n):
+                raise ConfigError(f"tdpa.k_pos is {k.shape[0]}x{k.shape[1]}, the robot has {n} joints")
+            return k
+        if k.size not in (1, n):
+            raise ConfigError(f"tdpa.k_pos needs 1 or {n} values, got {k.size}")
+        return np.diag(np.broadcast_to(k, (n,)))
+
+    def check_schur(self, ts_s: float, n: int) -> None:
+        """Raise ConfigError unless I - ts*K_pos has spectral radius < 1 (eq. 21)."""
+        if not self.drift_compensation:
+            return
+        a = np.eye(n) - ts_s * self.k_pos_matrix(n)
+        radius = float(np.max(np.abs(np.linalg.eigvals(a))))
+        if not radius < 1.0:
+            raise ConfigError(
+                f"tdpa.k_pos: I - ts*K_pos is not Schur (spectral radius {radius:.6g} >= 1); "
+                f"for a diagonal K_pos choose 0 < k < 2/ts = {2 / ts_s:g} 1/s")
+
+
+@dataclass(frozen=True)
+class LinkSection:
+    """One direction of the emulated network: delay_ms [ms], jitter_ms [ms] with a distribution
+    ("uniform": ±jitter, "normal": sigma = jitter), loss_pct [%] random loss."""
+
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    distribution: str = "uniform"
+    loss_pct: float = 0.0
+
+    def __post_init__(self) -> None:
+        _positive(self.delay_ms, "delay_ms", allow_zero=True)
+        _positive(self.jitter_ms, "jitter_ms", allow_zero=True)
+        _choice(self.distribution, DISTRIBUTIONS, "distribution")
+        if not 0.0 <= self.loss_pct <= 100.0:
+            raise ConfigError(f"loss_pct = {self.loss_pct} must lie in [0, 100]")
+
+
+@dataclass(frozen=True)
+class NetemSection:
+    """up: robot -> cloud; down: cloud -> robot."""
+
+    up: LinkSection = field(default_factory=LinkSection)
+    down: LinkSection = field(default_factory=LinkSection)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario. ``source`` is the file it came from (None for built ones)."""
+
+    scenario: ScenarioSection = field(default_factory=ScenarioSection)
+    robot: RobotSection = field(default_factory=RobotSection)
+    controller: ControllerSection = field(default_factory=ControllerSection)
+    reference: ReferenceSection = field(default_factory=ReferenceSection)
+    tdpa: TdpaSection = field(default_factory=TdpaSection)
+    netem: NetemSection = field(default_factory=NetemSection)
+    variant: str = "modified"
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        _choice(self.variant, VARIANTS, "variant")
+        if self.tdpa.drift_compensation:
+            # Schur check without the model: a full matrix is checked here, a diagonal per entry.
+            k = np.asarray(self.tdpa.k_pos, dtype=float)
+            self.tdpa.check_schur(self.scenario.ts_s, k.shape[0] if k.ndim == 2 else k.size)
+
+    def model_path(self) -> Path:
+        """The MJCF file of ``robot.model``: a path (relative to the config's folder) or a bundled name."""
+        candidates = []
+        given = Path(self.robot.model).expanduser()
+        if given.is_absolute():
+            candidates.append(given)
+        else:
+            if self.source:
+                candidates.append(Path(self.source).parent / given)
+            candidates.append(Path.cwd() / given)
+            candidates.append(bundled_models_dir() / given)
+        for c in candidates:
+            if c.is_file():
+                return c.resolve()
+        names = sorted(p.name for p in bundled_models_dir().glob("*.xml"))
+        raise ConfigError(f"robot.model = '{self.robot.model}' not found; bundled models: {', '.join(names)}")
+
+
+def bundled_models_dir() -> Path:
+    """robot_node/models, located without importing any node code."""
+    spec = find_spec("robot_node")
+    if spec is None or not spec.submodule_search_locations:
+        raise ConfigError("the robot_node package is not installed; cannot find bundled models")
+    return Path(next(iter(spec.submodule_search_locations))) / "models"
+
+
+def presets_dir() -> Path:
+    """The bundled scenario presets (the ``configs`` package data)."""
+    spec = find_spec("configs")
+    if spec is None or not spec.submodule_search_locations:
+        raise ConfigError("the configs package is not installed; no bundled presets")
+    return Path(next(iter(spec.submodule_search_locations)))
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in presets_dir().glob("*.toml"))
+
+
+# --- building typed sections from plain dicts ------------------------------------------------------
+
+
+def _coerce(tp: Any, value: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(args[0], value, key)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key} must be a table, got {type(value).__name__}")
+        return build(tp, value, prefix=f"{key}.")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} must be true or false")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {value!r} must be an integer")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} = {value!r} must be a number")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} must be a string")
+        return value
+    if origin is tuple:
+        items = value if isinstance(value, (list, tuple)) else [value]
+        (item_tp, _) = typing.get_args(tp)
+        if item_tp is Any:  # numbers or lists of numbers (matrices)
+            return tuple(_coerce(tuple[float, ...], v, key) if isinstance(v, (list, tuple))
+                         else _coerce(float, v, key) for v in items)
+        return tuple(_coerce(item_tp, v, key) for v in items)
+    raise ConfigError(f"{key}: unsupported type {tp}")  # a programming error, named for the reader
+
+
+def build(cls: type, data: Mapping[str, Any], *, prefix: str = "") -> Any:
+    """Build dataclass ``cls`` from ``data``, rejecting unknown keys with a close-match suggestion."""
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls) if f.name != "source"]
+    for key in data:
+        if key not in names:
+            hint = difflib.get_close_matches(key, names, n=1)
+            extra = f"; did you mean '{prefix}{hint[0]}'?" if hint else ""
+            raise ConfigError(f"unknown key '{prefix}{key}'{extra} (valid: {', '.join(prefix + n for n in names)})")
+    kwargs = {k: _coerce(hints[k], v, f"{prefix}{k}") for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:  # section checks name their field; add where the section sits
+        raise ConfigError(f"{prefix}{exc}") from None
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``KEY=VALUE`` (dotted key, TOML value; a bare word is a string)."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise ConfigError(f"--set '{text}': expected KEY=VALUE, e.g. tdpa.eta=0.5 or netem.up.delay_ms=20")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def _set(tree: dict[str, Any], path: list[str], value: Any) -> None:
+    node = tree
+    for part in path[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set {'.'.join(path)}: '{part}' is a value, not a table")
+        node = child
+    node[path[-1]] = value
+
+
+def resolve_source(name_or_path: str) -> Path:
+    """A scenario argument: a TOML path, or the name of a bundled preset."""
+    path = Path(name_or_path).expanduser()
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"scenario file '{name_or_path}' does not exist")
+        return path
+    preset = presets_dir() / f"{name_or_path}.toml"
+    if preset.is_file():
+        return preset
+    names = preset_names()
+    hint = difflib.get_close_matches(name_or_path, names, n=1)
+    extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+    raise ConfigError(f"no scenario file or preset '{name_or_path}'{extra}; presets: {', '.join(names)}")
+
+
+def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: list[str] = (),
+                  seed: int | None = None) -> Scenario:
+    """Load a scenario file or preset, then apply the variant, ``--set`` overrides and the seed."""
+    path = resolve_source(name_or_path)
+    try:
+        tree = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    tree.setdefault("scenario", {}).setdefault("name", path.stem)
+    if variant is not None:
+        tree["variant"] = variant
+    chosen = tree.get("variant", "modified")
+    if isinstance(chosen, str) and chosen in VARIANT_SETTINGS:
+        for key, value in VARIANT_SETTINGS[chosen].items():
+            _set(tree, ["tdpa", key], value)
+    for text in overrides:
+        key, value = parse_override(text)
+        _set(tree, key, value)
+    if seed is not None:
+        _set(tree, ["scenario", "seed"], seed)
+    scenario = build(Scenario, tree)
+    return dataclasses.replace(scenario, source=str(path))

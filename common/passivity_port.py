@@ -1,0 +1,107 @@
+"""The TDPA passivity observer / passivity controller (PO/PC) of one channel port, as a pure class.
+
+One class serves both sides (DESIGN.md §2, paper eqs. 8-15, 17, 24):
+
+* ``impedance`` (robot, port 1): flow ``v = dq_r``, effort ``f = -tau_d``; the PC modifies the effort,
+  ``f_hat = f + alpha*v``, i.e. ``tau_r = tau_d - alpha*dq_r``; the gate is on ``|v|^2``.
+* ``admittance`` (cloud, port 2): flow ``v`` (the drift-corrected received velocity), effort
+  ``f = tau_c,k-1``; the PC modifies the flow, ``v_hat = v + beta*f``, i.e. ``dq_c``; gate on ``|f|^2``.
+
+Power ``p = v·f`` is positive when energy flows *into* the channel. The port's balance is
+``W = E_peer - E_out + E_diss + S`` where ``E_peer`` is the running max of the peer's received
+cumulative input energy and ``S`` the passivity-shortage credit (eq. 24).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from common.errors import LocalError
+
+PortKind = Literal["impedance", "admittance"]
+PORT_KINDS: tuple[str, ...] = ("impedance", "admittance")
+
+
+class PassivityPort:
+    """PO/PC of one port. Energies in [J], sample time ``ts_s`` in [s].
+
+    ``enabled=False`` keeps observing but never acts (the ``no-tdpa`` variant).
+    ``epsilon`` [(rad/s)^2 or (N·m)^2] gates the division of eqs. 13/14 near zero.
+    """
+
+    def __init__(self, kind: PortKind, ts_s: float, *, epsilon: float = 1e-14, enabled: bool = True) -> None:
+        if kind not in PORT_KINDS:
+            raise LocalError(f"port kind {kind!r} is not one of {PORT_KINDS}")
+        if not ts_s > 0:
+            raise LocalError(f"ts_s must be > 0, got {ts_s}")
+        if not epsilon >= 0:
+            raise LocalError(f"epsilon must be >= 0, got {epsilon}")
+        self.kind = kind
+        self.ts = float(ts_s)
+        self.epsilon = float(epsilon)
+        self.enabled = enabled
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero every energy, as at the start of a session."""
+        self.e_in = 0.0  # [J] cumulative energy into the channel at this port
+        self.e_out = 0.0  # [J] cumulative energy out of the channel at this port
+        self.e_diss = 0.0  # [J] cumulative energy dissipated by this PC
+        self.e_peer = 0.0  # [J] running max of the peer's e_in as received
+        self.shortage = 0.0  # [J] passivity-shortage credit S
+        self.coef = 0.0  # last alpha [N·m·s/rad] or beta [rad/(N·m·s)]
+        self.coef_max = 0.0
+        self.w = 0.0  # balance after this step's control [J]; < 0 only where the gate blocked
+        self.w_min = 0.0
+        self.active_steps = 0
+        self.gated_steps = 0
+
+    def receive_peer_energy(self, e_in_peer: float) -> None:
+        """Take a peer's cumulative input energy; only ever a running maximum (safe under reordering)."""
+        if e_in_peer > self.e_peer:
+            self.e_peer = e_in_peer
+
+    def add_shortage(self, energy_j: float) -> None:
+        """Credit a known, already dissipated energy [J] (>= 0) of this side's plant or controller."""
+        self.shortage += energy_j
+
+    def step(self, v: np.ndarray, f: np.ndarray) -> np.ndarray:
+        """Observe one sample and return the modified variable.
+
+        v: flow, shape (n,). f: effort, shape (n,).
+        Returns ``f + alpha*v`` (impedance) or ``v + beta*f`` (admittance), shape (n,).
+        """
+        ts = self.ts
+        p = v.dot(f)
+        if p > 0.0:
+            self.e_in += ts * p
+        else:
+            self.e_out -= ts * p
+        w = self.e_peer - self.e_out + self.e_diss + self.shortage
+        acted_on = v if self.kind == "impedance" else f
+        coef = 0.0
+        if w < 0.0 and self.enabled:
+            x2 = acted_on.dot(acted_on)
+            if x2 > self.epsilon:
+                coef = -w / (ts * x2)
+                self.e_diss += ts * coef * x2
+                w = self.e_peer - self.e_out + self.e_diss + self.shortage
+                self.active_steps += 1
+            else:
+                self.gated_steps += 1
+        self.coef = coef
+        if coef > self.coef_max:
+            self.coef_max = coef
+        self.w = w
+        if w < self.w_min:
+            self.w_min = w
+        if coef == 0.0:
+            return f if self.kind == "impedance" else v
+        return f + coef * v if self.kind == "impedance" else v + coef * f
+
+    @property
+    def energy(self) -> float:
+        """This port's share of the observed channel energy, ``E_in - E_out + E_diss`` [J]."""
+        return self.e_in - self.e_out + self.e_diss

@@ -1,0 +1,67 @@
+"""Run summaries computed from a run log, on one set of definitions for lockstep and real runs.
+
+Tracking error is the distance of the *real* robot's tool from the reference, ``|x_ref - x_r|`` [m];
+drift is ``|q_c - q_rd|`` [rad], the cloud's virtual robot against the robot position it received.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PASSIVITY_TOL_J = 1e-9  # floating-point tolerance of the passivity check [J]
+
+
+def passivity_margin(e_obs: np.ndarray, s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
+    """``E_obs + S1 + S2`` per step [J]; the invariant says it is never below zero (DESIGN.md §2)."""
+    return e_obs + s1 + s2
+
+
+def _max(a: np.ndarray) -> float:
+    return float(np.nanmax(a)) if a.size and not np.all(np.isnan(a)) else 0.0
+
+
+def _min(a: np.ndarray) -> float:
+    return float(np.nanmin(a)) if a.size and not np.all(np.isnan(a)) else 0.0
+
+
+def tracking_summary(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Error, drift, PC and energy figures of the recorded rows of a log (see module doc)."""
+    err = np.linalg.norm(arrays["x_ref"] - arrays["x_r"], axis=1)
+    drift = arrays["drift"]
+    margin = passivity_margin(arrays["E_obs"], arrays["S1"], arrays["S2"])
+    finite = err[np.isfinite(err)]
+    return {
+        "final_error_m": float(finite[-1]) if finite.size else math.nan,
+        "rms_error_m": float(np.sqrt(np.mean(finite**2))) if finite.size else math.nan,
+        "final_drift_rad": float(drift[np.isfinite(drift)][-1]) if np.isfinite(drift).any() else 0.0,
+        "max_drift_rad": _max(drift),
+        "alpha_max": _max(arrays["alpha"]),
+        "beta_max": _max(arrays["beta"]),
+        "energy_obs_min_J": _min(arrays["E_obs"]),
+        "shortage_J": float(arrays["S1"][-1] + arrays["S2"][-1]) if len(err) else 0.0,
+        "passivity_margin_min_J": _min(margin),
+        "passivity_ok": bool(np.all(margin >= -PASSIVITY_TOL_J)) if len(err) else True,
+    }
+
+
+def _clean(value: Any) -> Any:
+    """JSON-safe: NaN/inf become null, numpy scalars plain numbers."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> Path:
+    path.write_text(json.dumps(_clean(summary), indent=2) + "\n", encoding="utf-8")
+    return path

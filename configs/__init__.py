@@ -1,0 +1,1 @@
+"""Bundled scenario presets (TOML). ``tdpa sim NAME`` finds ``NAME.toml`` here."""

@@ -1,0 +1,1 @@
+"""Orchestration above the four packages: the ``tdpa`` CLI and the lockstep simulator."""

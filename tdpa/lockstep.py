@@ -1,0 +1,147 @@
+"""The lockstep simulator: both cores and the plant stepped on virtual time through virtual channels.
+
+The channels carry the *encoded bytes* through the netem models, so every simulation exercises the
+codec and the receive path exactly as the UDP runtime will. Deterministic for a given seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+import math
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from cloud_node.core import CloudCore
+from common.config import Scenario
+from common.errors import ConfigError
+from common.runlog import RunLog
+from common.summary import PASSIVITY_TOL_J, tracking_summary, write_summary
+from netem.channel import VirtualChannel
+from netem.link import Link, LinkModel
+from robot_node.core import RobotCore
+from robot_node.plant import MujocoPlant
+
+
+@dataclass
+class SimResult:
+    summary: dict[str, Any]
+    log: RunLog
+    out_dir: Path | None = None
+    files: list[Path] = field(default_factory=list)
+
+
+def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel | None = None,
+             out_dir: Path | None = None,
+             on_step: Callable[[int, RobotCore, CloudCore], None] | None = None) -> SimResult:
+    """Run ``scenario`` to its end or to divergence.
+
+    up / down: channel models (robot->cloud, cloud->robot); by default the scenario's netem links,
+    seeded from ``scenario.seed``. on_step(k, robot, cloud) is called after every step (tests).
+    Writes ``log.npz`` and ``summary.json`` to ``out_dir`` when given.
+    """
+    sc = scenario.scenario
+    ts, seed = sc.ts_s, sc.seed
+    plant = MujocoPlant(scenario.model_path(), scenario.robot.site, keyframe=scenario.robot.keyframe,
+                        q0=scenario.robot.q0)
+    if abs(plant.ts - ts) > 1e-12:
+        raise ConfigError(f"scenario.ts_s = {ts} differs from the model's timestep {plant.ts}")
+    robot = RobotCore.from_scenario(scenario, plant.damping)
+    cloud = CloudCore.from_scenario(scenario)
+    if cloud.n != plant.n:
+        raise ConfigError(f"MuJoCo sees {plant.n} joints, Pinocchio {cloud.n}")
+    up_ch = VirtualChannel(up or Link.from_config(scenario.netem.up, f"{seed}/up"))
+    down_ch = VirtualChannel(down or Link.from_config(scenario.netem.down, f"{seed}/down"))
+    steps = sc.steps
+    log = RunLog(steps, plant.n)
+    a = log.arrays
+    scalars = log.scalars
+    rp, cp = robot.port, cloud.port
+    speed_limit = scenario.robot.max_joint_speed_rad_s
+    ts_ns = int(round(ts * 1e9))
+    diverged_reason = ""
+    x_ref0 = cloud.reference.at(0.0)[0]
+    wall0 = time.perf_counter()
+    k = 0
+    for k in range(steps):
+        now = k * ts_ns
+        plant.sense()
+        q, dq = plant.q, plant.dq
+        speed = math.sqrt(dq.dot(dq))
+        if not (speed <= speed_limit and math.isfinite(q.dot(q))):
+            diverged_reason = f"joint speed |dq_r| = {speed:.3g} rad/s > {speed_limit:g}" if speed > speed_limit \
+                else "non-finite robot state"
+            break
+        rs = robot.step(now_ns=now, inbox=down_ch.receive(now), q=q, dq=dq)
+        for data in rs.outbox:
+            up_ch.send(now, data)
+        cs = cloud.step(now_ns=now, inbox=up_ch.receive(now))
+        for data in cs.outbox:
+            down_ch.send(now, data)
+        a["x_r"][k] = plant.tool  # at q_r,k: sense() ran the kinematics
+        plant.apply(rs.tau)
+
+        a["q_r"][k] = q
+        a["dq_r"][k] = dq
+        a["q_c"][k] = cloud.q_c
+        a["dq_c"][k] = cloud.dq_c
+        a["q_rd"][k] = cloud.q_rd
+        a["tau_c"][k] = cloud.tau_c
+        a["tau_d"][k] = robot.tau_d
+        a["tau_r"][k] = rs.tau
+        a["x_ref"][k] = cloud.x_ref if cloud.started else x_ref0
+        a["x_c"][k] = cloud.controller.x if cloud.started else np.nan
+        d = cloud.q_c - cloud.q_rd
+        scalars[k] = (k * ts, rp.coef, cp.coef,  # order of common.runlog.SCALARS
+                      rp.e_in, rp.e_out, rp.e_diss, rp.shortage, rp.w,
+                      cp.e_in, cp.e_out, cp.e_diss, cp.shortage, cp.w,
+                      rp.energy + cp.energy, math.sqrt(d.dot(d)))
+        log.steps = k + 1
+        if on_step is not None:
+            on_step(k, robot, cloud)
+    wall = time.perf_counter() - wall0
+    sim_time = log.steps * ts
+    rows = {name: arr[: log.steps] for name, arr in a.items()}
+    summary: dict[str, Any] = {
+        "scenario": sc.name,
+        "variant": scenario.variant,
+        "seed": seed,
+        "steps": log.steps,
+        "sim_time_s": sim_time,
+        "wall_s": wall,
+        "realtime_factor": sim_time / wall if wall > 0 else float("inf"),
+        **tracking_summary(rows),
+        "stable": not diverged_reason,
+        "diverged": diverged_reason or None,
+        "w1_min_J": rp.w_min,
+        "w2_min_J": cp.w_min,
+        "pc_active_steps": {"robot": rp.active_steps, "cloud": cp.active_steps},
+        "pc_gated_steps": {"robot": rp.gated_steps, "cloud": cp.gated_steps},
+        "torque_saturated_steps": plant.saturated_steps,
+        "passivity_tol_J": PASSIVITY_TOL_J,
+        "packets": _packets(up_ch, down_ch, robot, cloud),
+        "config": {"tdpa": _section(scenario.tdpa), "netem": {
+            "up": _section(scenario.netem.up), "down": _section(scenario.netem.down)}},
+    }
+    result = SimResult(summary, log)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        result.out_dir = out_dir
+        result.files = [log.save(out_dir / "log.npz"), write_summary(out_dir / "summary.json", summary)]
+    return result
+
+
+def _section(obj: Any) -> dict[str, Any]:
+    return {k: v for k, v in vars(obj).items()}
+
+
+def _packets(up: VirtualChannel, down: VirtualChannel, robot: RobotCore, cloud: CloudCore) -> dict[str, Any]:
+    per = {}
+    for name, ch, rx in (("up", up, cloud.rx.counters), ("down", down, robot.rx.counters)):
+        per[name] = {"sent": ch.counters.sent, "delivered": ch.counters.delivered, "lost": ch.counters.lost,
+                     "duplicated": ch.counters.duplicated, "in_flight": ch.in_flight,
+                     "stale": rx.stale, "duplicate": rx.duplicate, "malformed": rx.malformed}
+    total = {key: per["up"][key] + per["down"][key] for key in per["up"]}
+    return {**total, **per}

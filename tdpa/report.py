@@ -1,0 +1,42 @@
+"""Human-readable lines and tables for run summaries (kept out of the CLI)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def one_line(s: dict[str, Any]) -> str:
+    """One line for one run."""
+    state = "stable" if s["stable"] else f"UNSTABLE ({s['diverged']}) at {s['sim_time_s']:.3f} s"
+    passive = "passivity ok" if s["passivity_ok"] else "passivity VIOLATED"
+    return (f"{s['scenario']} [{s['variant']}] seed {s['seed']}: {state}, {passive}; "
+            f"final error {s['final_error_m'] * 1e3:.2f} mm, rms {s['rms_error_m'] * 1e3:.1f} mm, "
+            f"drift {s['final_drift_rad']:.4f} rad (max {s['max_drift_rad']:.4f}); "
+            f"alpha_max {s['alpha_max']:.3g}, beta_max {s['beta_max']:.3g}; "
+            f"{s['sim_time_s']:.1f} s simulated in {s['wall_s']:.2f} s ({s['realtime_factor']:.0f}x real time)")
+
+
+_ROWS = [
+    ("stable", "stable", lambda v: "yes" if v else "NO"),
+    ("passivity_ok", "passivity ok", lambda v: "yes" if v else "NO"),
+    ("final_error_m", "final error [mm]", lambda v: f"{v * 1e3:.2f}"),
+    ("rms_error_m", "rms error [mm]", lambda v: f"{v * 1e3:.1f}"),
+    ("final_drift_rad", "final drift [rad]", lambda v: f"{v:.4f}"),
+    ("max_drift_rad", "max drift [rad]", lambda v: f"{v:.4f}"),
+    ("alpha_max", "alpha_max", lambda v: f"{v:.3g}"),
+    ("beta_max", "beta_max", lambda v: f"{v:.3g}"),
+    ("energy_obs_min_J", "min E_obs [J]", lambda v: f"{v:.3g}"),
+    ("shortage_J", "shortage S1+S2 [J]", lambda v: f"{v:.3g}"),
+    ("sim_time_s", "simulated [s]", lambda v: f"{v:.2f}"),
+    ("realtime_factor", "real-time factor", lambda v: f"{v:.0f}x"),
+]
+
+
+def side_by_side(summaries: list[dict[str, Any]]) -> str:
+    """A table, one column per run, for comparing variants."""
+    head = ["", *(s["variant"] for s in summaries)]
+    rows = [head] + [[label, *(fmt(s[key]) for s in summaries)] for key, label, fmt in _ROWS]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
+    lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
+             for r in rows]
+    return "\n".join([f"{summaries[0]['scenario']} (seed {summaries[0]['seed']})", *lines])

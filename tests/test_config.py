@@ -1,0 +1,90 @@
+"""Configuration: presets, unknown keys with suggestions, bad values with choices, the Schur check."""
+
+from __future__ import annotations
+
+import pytest
+
+from common.config import (VARIANTS, VARIANT_SETTINGS, load_scenario, parse_override, preset_names)
+from common.errors import ConfigError
+
+
+def test_every_preset_loads_in_every_variant() -> None:
+    assert "planar-fig5" in preset_names()
+    for name in preset_names():
+        for v in VARIANTS:
+            sc = load_scenario(name, variant=v)
+            assert sc.variant == v
+            for key, value in VARIANT_SETTINGS[v].items():
+                assert getattr(sc.tdpa, key) == value
+            assert sc.model_path().is_file()
+
+
+def test_planar_preset_has_the_papers_parameters() -> None:
+    sc = load_scenario("planar-fig5")
+    assert sc.scenario.duration_s == 10.0 and sc.scenario.ts_s == 0.001
+    assert sc.netem.up.delay_ms == 50.0 and sc.netem.down.delay_ms == 50.0
+    assert (sc.tdpa.k_pos_matrix(2) == [[2, 0], [0, 2]]).all() and sc.tdpa.eta == 0.9
+
+
+@pytest.mark.parametrize("override, message", [
+    ("tdpa.etaa=0.5", "unknown key 'tdpa.etaa'; did you mean 'tdpa.eta'"),
+    ("netem.up.dealy_ms=3", "did you mean 'netem.up.delay_ms'"),
+    ("tdpaa.eta=0.5", "did you mean 'tdpa'"),
+    ("tdpa.drift=positon", "did you mean 'position'.*velocity, position"),
+    ("controller.name=pid", "choose one of: cartesian_pd"),
+    ("tdpa.eta=1.5", "tdpa.eta = 1.5 must lie in"),
+    ("tdpa.eta=fast", "tdpa.eta = 'fast' must be a number"),
+    ("netem.down.loss_pct=120", "netem.down.loss_pct = 120.0 must lie in"),
+    ("tdpa.shortage=1", "must be true or false"),
+    ("controller.kp=[1, 2, 3]", "controller.kp needs 1 or 2 values"),
+    ("tdpa.k_pos=0", "not Schur"),
+    ("tdpa.k_pos=2000", "not Schur"),
+    ("tdpa.k_pos=[[1, 0], [0, -1]]", "not Schur"),
+    ("tdpa.k_pos=[[1, 0], [0]]", "square list of lists"),
+    ("netem=3", "netem must be a table"),
+    ("tdpa.eta.x=3", "is a value, not a table"),
+    ("eta", "expected KEY=VALUE"),
+])
+def test_bad_overrides_name_the_key_and_the_choices(override: str, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_scenario("planar-fig5", overrides=[override])
+
+
+def test_schur_accepts_a_valid_full_matrix_and_skips_without_drift_compensation() -> None:
+    sc = load_scenario("planar-fig5", overrides=["tdpa.k_pos=[[5, 1], [1, 5]]"])
+    assert sc.tdpa.k_pos_matrix(2)[0, 1] == 1.0
+    # K_pos = 0 is not Schur, but it is irrelevant when drift compensation is off
+    assert load_scenario("planar-fig5", variant="baseline", overrides=["tdpa.k_pos=0"]).tdpa.k_pos == (0.0,)
+
+
+def test_override_values_parse_as_toml() -> None:
+    assert parse_override("netem.up.delay_ms=20") == (["netem", "up", "delay_ms"], 20)
+    assert parse_override("tdpa.drift = position") == (["tdpa", "drift"], "position")
+    assert parse_override("controller.kp=[1.5, 2]") == (["controller", "kp"], [1.5, 2])
+
+
+def test_files_bad_and_missing(tmp_path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[scenario\nname = 1\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_scenario(str(bad))
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_scenario(str(tmp_path / "missing.toml"))
+    with pytest.raises(ConfigError, match="did you mean 'planar-fig5'"):
+        load_scenario("planar-fgi5")
+    unknown = tmp_path / "u.toml"
+    unknown.write_text("[robot]\nmodle = 'x.xml'\n")
+    with pytest.raises(ConfigError, match="did you mean 'robot.model'"):
+        load_scenario(str(unknown))
+
+
+def test_model_found_beside_the_config_file(tmp_path) -> None:
+    from common.config import bundled_models_dir
+
+    (tmp_path / "arm.xml").write_text((bundled_models_dir() / "planar2dof.xml").read_text())
+    f = tmp_path / "s.toml"
+    f.write_text("[robot]\nmodel = 'arm.xml'\n")
+    assert load_scenario(str(f)).model_path() == (tmp_path / "arm.xml").resolve()
+    f.write_text("[robot]\nmodel = 'nope.xml'\n")
+    with pytest.raises(ConfigError, match="bundled models: planar2dof.xml"):
+        load_scenario(str(f)).model_path()

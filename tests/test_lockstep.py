@@ -1,0 +1,82 @@
+"""The paper's planar example (Fig. 5) end to end in lockstep, and the run log and summary files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from common.config import load_scenario
+from common.runlog import FIELDS, load
+from tdpa.lockstep import simulate
+
+REQUIRED = ["scenario", "variant", "seed", "steps", "sim_time_s", "wall_s", "realtime_factor",
+            "final_error_m", "rms_error_m", "final_drift_rad", "max_drift_rad", "alpha_max", "beta_max",
+            "energy_obs_min_J", "shortage_J", "passivity_ok", "stable", "packets"]
+
+
+@pytest.fixture(scope="module")
+def fig5() -> dict[str, dict]:
+    return {v: simulate(load_scenario("planar-fig5", variant=v)).summary for v in ("baseline", "modified")}
+
+
+def test_baseline_drifts_and_fails_to_regulate(fig5) -> None:
+    s = fig5["baseline"]
+    assert s["stable"] and s["passivity_ok"]
+    assert s["final_error_m"] > 0.03  # several centimetres, Fig. 5a
+    assert s["final_drift_rad"] > 0.05
+
+
+def test_modified_regulates_with_a_milder_pc(fig5) -> None:
+    s, b = fig5["modified"], fig5["baseline"]
+    assert s["stable"] and s["passivity_ok"]
+    assert s["final_error_m"] < 0.005
+    assert s["final_drift_rad"] < 1e-3
+    assert s["beta_max"] * 5 <= b["beta_max"]
+
+
+def test_no_tdpa_is_reported_unstable() -> None:
+    s = simulate(load_scenario("planar-fig5", variant="no-tdpa")).summary
+    assert not s["stable"] and "joint speed" in s["diverged"]
+    assert not s["passivity_ok"] and s["steps"] < 10_000
+
+
+def test_position_drift_method_regulates_too() -> None:
+    s = simulate(load_scenario("planar-fig5", overrides=["tdpa.drift=position"])).summary
+    assert s["stable"] and s["passivity_ok"] and s["final_error_m"] < 0.005
+
+
+def test_summary_and_log_files(tmp_path) -> None:
+    sc = load_scenario("planar-fig5", overrides=["scenario.duration_s=1.0", "netem.up.loss_pct=10",
+                                                "netem.down.jitter_ms=5"], seed=3)
+    result = simulate(sc, out_dir=tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(REQUIRED) <= set(summary)
+    p = summary["packets"]
+    assert set(p) >= {"sent", "delivered", "lost", "stale", "malformed"}
+    # the robot sends every step; the cloud from the first state it receives (50 ms delay) on
+    assert p["up"]["sent"] == 1000 and 940 <= p["down"]["sent"] <= 950
+    assert p["sent"] == p["up"]["sent"] + p["down"]["sent"]
+    assert p["up"]["lost"] > 50 and p["down"]["stale"] > 0
+    assert p["malformed"] == 0
+    log = load(tmp_path / "log.npz")
+    assert set(log) == set(FIELDS) and len(log["t"]) == summary["steps"] == 1000
+    assert log["q_r"].shape == (1000, 2) and log["x_r"].shape == (1000, 3)
+    # the scalar block is stored in the right columns: E_obs is the sum of its terms
+    e_obs = log["E1_in"] - log["E1_out"] + log["E1_diss"] + log["E2_in"] - log["E2_out"] + log["E2_diss"]
+    np.testing.assert_allclose(log["E_obs"], e_obs, atol=1e-12)
+    np.testing.assert_allclose(log["t"], np.arange(1000) * 1e-3)
+    assert summary["beta_max"] == pytest.approx(log["beta"].max())
+    assert result.summary["final_error_m"] == pytest.approx(np.linalg.norm(log["x_ref"][-1] - log["x_r"][-1]))
+
+
+def test_deterministic_for_a_seed_and_different_across_seeds() -> None:
+    def run(seed: int) -> dict:
+        sc = load_scenario("planar-fig5", overrides=["scenario.duration_s=0.5", "netem.up.jitter_ms=10",
+                                                    "netem.up.loss_pct=20"], seed=seed)
+        s = simulate(sc).summary
+        return {k: s[k] for k in ("final_error_m", "beta_max", "packets")}
+
+    assert run(1) == run(1)
+    assert run(1) != run(2)

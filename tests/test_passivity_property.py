@@ -1,0 +1,68 @@
+"""The TDPA invariant under any channel: E_obs >= -(S1 + S2) at every step (DESIGN.md §2).
+
+Hypothesis drives both real cores and the MuJoCo plant through scripted channels: per-packet delays
+of 0-500 steps (so packets reorder), loss of 0-50 %, and duplicates.
+"""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from common.config import load_scenario
+from common.summary import PASSIVITY_TOL_J
+from tdpa.lockstep import simulate
+
+TS_NS = 1_000_000
+
+
+class ScriptedLink:
+    """A fake channel model: cycles through (delay_steps, copies) per packet, plus seeded Bernoulli loss.
+
+    copies 0 drops the packet, 2 duplicates it (the copy one step later).
+    """
+
+    def __init__(self, script: list[tuple[int, int]], loss: float, seed: int) -> None:
+        self.script = script
+        self.loss = loss
+        self.rng = random.Random(seed)
+        self.i = 0
+
+    def transmit(self, now_ns: int, size: int) -> list[int]:
+        delay, copies = self.script[self.i % len(self.script)]
+        self.i += 1
+        if self.rng.random() < self.loss:
+            return []
+        return [now_ns + (delay + j) * TS_NS for j in range(copies)]
+
+
+scripts = st.lists(st.tuples(st.integers(0, 500), st.sampled_from([0, 1, 1, 1, 2])), min_size=1, max_size=40)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
+       seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]),
+       drift=st.sampled_from(["velocity", "position"]),
+       target=st.tuples(st.floats(0.2, 0.8), st.floats(-0.6, 0.6)))
+def test_observed_energy_never_below_the_shortage_bound(up, down, loss_up, loss_down, seed, variant, drift,
+                                                        target) -> None:
+    sc = load_scenario("planar-fig5", variant=variant, overrides=[
+        "scenario.duration_s=2.0", f"tdpa.drift={drift}", f"reference.point=[{target[0]}, 0.0, {target[1]}]"])
+    result = simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1))
+    a = {k: v[: result.log.steps] for k, v in result.log.arrays.items()}
+    e_obs = a["E1_in"] - a["E1_out"] + a["E1_diss"] + a["E2_in"] - a["E2_out"] + a["E2_diss"]
+    margin = e_obs + a["S1"] + a["S2"]
+    assert np.all(margin >= -PASSIVITY_TOL_J), f"min margin {margin.min():.3g} J at step {margin.argmin()}"
+    assert result.summary["passivity_ok"]
+    assert np.all(np.diff(a["S1"]) >= 0) and np.all(np.diff(a["S2"]) >= 0)
+    if variant == "baseline":
+        assert a["S1"][-1] == 0.0 and a["S2"][-1] == 0.0
+
+
+def test_without_the_pc_the_same_check_fails() -> None:
+    """The property can fail: with the PO/PC off, a delayed loop is not passive."""
+    sc = load_scenario("planar-fig5", variant="no-tdpa", overrides=["scenario.duration_s=2.0"])
+    result = simulate(sc, up=ScriptedLink([(50, 1)], 0.0, 0), down=ScriptedLink([(50, 1)], 0.0, 1))
+    assert not result.summary["passivity_ok"] and result.summary["passivity_margin_min_J"] < -1.0
