@@ -42,6 +42,17 @@ def test_no_tdpa_is_reported_unstable() -> None:
     assert not s["passivity_ok"] and s["steps"] < 10_000
 
 
+def test_no_tdpa_instability_is_the_delay_not_the_threshold() -> None:
+    # without delay the same loop regulates ...
+    s = simulate(load_scenario("planar-fig5", variant="no-tdpa",
+                               overrides=["netem.up.delay_ms=0", "netem.down.delay_ms=0"])).summary
+    assert s["stable"] and s["final_error_m"] < 0.005
+    # ... and with it, lifting the speed threshold shows a loop that never settles
+    s = simulate(load_scenario("planar-fig5", variant="no-tdpa",
+                               overrides=["robot.max_joint_speed_rad_s=1e6", "scenario.duration_s=5"])).summary
+    assert s["steps"] == 5000 and s["final_error_m"] > 0.05 and s["energy_obs_min_J"] < -100
+
+
 def test_position_drift_method_regulates_too() -> None:
     s = simulate(load_scenario("planar-fig5", overrides=["tdpa.drift=position"])).summary
     assert s["stable"] and s["passivity_ok"] and s["final_error_m"] < 0.005
