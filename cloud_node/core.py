@@ -17,7 +17,7 @@ from cloud_node.drift import DriftCompensator
 from cloud_node.model import PinocchioModel
 from common.codec import CommandPacket, StatePacket, encode
 from common.config import Scenario
-from common.passivity_port import PassivityPort
+from common.passivity_port import SCHEMES, PassivityPort
 from common.receiver import Receiver
 from common.reference import build_reference
 
@@ -57,7 +57,7 @@ class CloudCore:
     def from_scenario(cls, scenario: Scenario) -> "CloudCore":
         model = PinocchioModel(scenario.model_path(), scenario.robot.site)
         t, ts = scenario.tdpa, scenario.scenario.ts_s
-        port = PassivityPort("admittance", ts, epsilon=t.epsilon, enabled=t.enabled)
+        port = SCHEMES[t.scheme]("admittance", ts, epsilon=t.epsilon, enabled=t.enabled)
         drift = DriftCompensator(t.drift, t.k_pos_matrix(model.n), ts, enabled=t.drift_compensation)
         return cls(n_dof=model.n, ts_s=ts, port=port, drift=drift,
                    controller=build_controller(scenario.controller, model),

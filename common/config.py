@@ -21,6 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from common.errors import ConfigError
+from common.passivity_port import SCHEMES as PORT_SCHEMES
 
 VARIANTS: tuple[str, ...] = ("no-tdpa", "baseline", "modified")
 # What each variant sets in [tdpa]: the published framework before the paper is "baseline".
@@ -29,8 +30,8 @@ VARIANT_SETTINGS: dict[str, dict[str, bool]] = {
     "baseline": {"enabled": True, "drift_compensation": False, "shortage": False},
     "modified": {"enabled": True, "drift_compensation": True, "shortage": True},
 }
-SCHEMES: tuple[str, ...] = ("energy",)
-CONTROLLERS: tuple[str, ...] = ("cartesian_pd",)
+SCHEMES: tuple[str, ...] = tuple(PORT_SCHEMES)
+CONTROLLERS: tuple[str, ...] = ("cartesian_pd",)  # = cloud_node.controllers.REGISTRY (tested)
 DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
 REFERENCE_KINDS: tuple[str, ...] = ("point",)

@@ -105,3 +105,7 @@ class PassivityPort:
     def energy(self) -> float:
         """This port's share of the observed channel energy, ``E_in - E_out + E_diss`` [J]."""
         return self.e_in - self.e_out + self.e_diss
+
+
+# Channel passivation schemes by name (``tdpa.scheme``): the port class each side instantiates.
+SCHEMES: dict[str, type[PassivityPort]] = {"energy": PassivityPort}

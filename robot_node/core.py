@@ -12,7 +12,7 @@ import numpy as np
 
 from common.codec import CommandPacket, StatePacket, encode
 from common.config import Scenario
-from common.passivity_port import PassivityPort
+from common.passivity_port import SCHEMES, PassivityPort
 from common.receiver import Receiver
 
 
@@ -43,7 +43,7 @@ class RobotCore:
     @classmethod
     def from_scenario(cls, scenario: Scenario, damping: np.ndarray) -> "RobotCore":
         t = scenario.tdpa
-        port = PassivityPort("impedance", scenario.scenario.ts_s, epsilon=t.epsilon, enabled=t.enabled)
+        port = SCHEMES[t.scheme]("impedance", scenario.scenario.ts_s, epsilon=t.epsilon, enabled=t.enabled)
         return cls(n_dof=len(damping), ts_s=scenario.scenario.ts_s, port=port, damping=damping,
                    eta=t.eta if t.shortage else 0.0)
 

@@ -88,3 +88,10 @@ def test_model_found_beside_the_config_file(tmp_path) -> None:
     f.write_text("[robot]\nmodel = 'nope.xml'\n")
     with pytest.raises(ConfigError, match="bundled models: planar2dof.xml"):
         load_scenario(str(f)).model_path()
+
+
+def test_named_choices_match_their_registries() -> None:
+    from cloud_node.controllers import REGISTRY
+    from common.config import CONTROLLERS
+
+    assert set(CONTROLLERS) == set(REGISTRY)
