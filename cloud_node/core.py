@@ -60,7 +60,7 @@ class CloudCore:
         port = SCHEMES[t.scheme]("admittance", ts, epsilon=t.epsilon, enabled=t.enabled)
         drift = DriftCompensator(t.drift, t.k_pos_matrix(model.n), ts, enabled=t.drift_compensation)
         return cls(n_dof=model.n, ts_s=ts, port=port, drift=drift,
-                   controller=build_controller(scenario.controller, model),
+                   controller=build_controller(scenario.controller, model, ts),
                    reference=build_reference(scenario.reference), eta=t.eta if t.shortage else 0.0)
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes]) -> CloudStep:

@@ -27,10 +27,11 @@ class PinocchioModel:
         self.frame_id = self.model.getFrameId(site)
         self.data = self.model.createData()
 
-    def tool_kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tool position [m], shape (3,), and its world-aligned Jacobian [m/rad], shape (6, n) (linear rows first)."""
+    def tool_kinematics(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At joints q [rad], shape (n,): the tool position [m], shape (3,), its orientation, shape (3, 3),
+        and its world-aligned Jacobian, shape (6, n): linear rows [m/rad] first, angular [1/1] after."""
         m, d = self.model, self.data
         pin.forwardKinematics(m, d, q)
-        x = pin.updateFramePlacement(m, d, self.frame_id).translation.copy()
+        pose = pin.updateFramePlacement(m, d, self.frame_id)
         jac = pin.computeFrameJacobian(m, d, q, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
-        return x, jac
+        return pose.translation.copy(), pose.rotation.copy(), jac

@@ -103,16 +103,16 @@ class Decoder:
                               f"echo_seq={echo_seq!r} echo_t_ns={echo_t_ns!r}")
         if type(e_in) is not float or not 0.0 <= e_in < math.inf:  # NaN fails the comparison
             raise RemoteError(f"field e_in is not a finite non-negative float: {e_in!r}")
-        first = self._vector(0, obj[_HEADER])
+        nb = self._vec_bytes
+        vectors = obj[_HEADER:]
+        for i, value in enumerate(vectors):
+            if type(value) is not bytes or len(value) != nb:
+                size = len(value) if isinstance(value, (bytes, str, list)) else type(value).__name__
+                raise RemoteError(f"vector {i} must be {nb} bytes ({self.n_dof} float64), got {size}")
+        flat = np.frombuffer(b"".join(vectors), dtype=_F64)  # one buffer, one finiteness check
+        if not np.isfinite(flat).all():
+            raise RemoteError("a vector holds non-finite numbers")
+        n = self.n_dof
         if kind == KIND_STATE:
-            return StatePacket(seq, t_ns, echo_seq, echo_t_ns, e_in, first, self._vector(1, obj[_HEADER + 1]))
-        return CommandPacket(seq, t_ns, echo_seq, echo_t_ns, e_in, first)
-
-    def _vector(self, index: int, value: object) -> np.ndarray:
-        if type(value) is not bytes or len(value) != self._vec_bytes:
-            size = len(value) if isinstance(value, (bytes, str, list)) else type(value).__name__
-            raise RemoteError(f"vector {index} must be {self._vec_bytes} bytes ({self.n_dof} float64), got {size}")
-        vec = np.frombuffer(value, dtype=_F64)
-        if not np.isfinite(vec).all():
-            raise RemoteError(f"vector {index} holds non-finite numbers")
-        return vec
+            return StatePacket(seq, t_ns, echo_seq, echo_t_ns, e_in, flat[:n], flat[n:])
+        return CommandPacket(seq, t_ns, echo_seq, echo_t_ns, e_in, flat)

@@ -31,10 +31,10 @@ VARIANT_SETTINGS: dict[str, dict[str, bool]] = {
     "modified": {"enabled": True, "drift_compensation": True, "shortage": True},
 }
 SCHEMES: tuple[str, ...] = tuple(PORT_SCHEMES)
-CONTROLLERS: tuple[str, ...] = ("cartesian_pd",)  # = cloud_node.controllers.REGISTRY (tested)
+CONTROLLERS: tuple[str, ...] = ("cartesian_pd", "cartesian_impedance")  # = cloud_node.controllers.REGISTRY (tested)
 DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
-REFERENCE_KINDS: tuple[str, ...] = ("point",)
+REFERENCE_KINDS: tuple[str, ...] = ("point", "circle")
 AXES = "xyz"
 
 
@@ -52,17 +52,21 @@ def _positive(value: float, key: str, *, allow_zero: bool = False) -> None:
 
 @dataclass(frozen=True)
 class ScenarioSection:
-    """name; duration_s [s] simulated; ts_s [s] control period; seed for the channel models."""
+    """name; duration_s [s] simulated; ts_s [s] control period; seed for the channel models;
+    evaluation_start_s [s]: the tracking-error window (MSE) runs from here to the end."""
 
     name: str = "unnamed"
     description: str = ""
     duration_s: float = 10.0
     ts_s: float = 0.001
     seed: int = 0
+    evaluation_start_s: float = 0.0
 
     def __post_init__(self) -> None:
         _positive(self.duration_s, "duration_s")
         _positive(self.ts_s, "ts_s")
+        if not 0.0 <= self.evaluation_start_s < self.duration_s:
+            raise ConfigError(f"evaluation_start_s = {self.evaluation_start_s} must lie in [0, duration_s)")
 
     @property
     def steps(self) -> int:
@@ -71,29 +75,47 @@ class ScenarioSection:
 
 @dataclass(frozen=True)
 class RobotSection:
-    """model: MJCF file (a bundled name in robot_node/models or a path); site: tool site name;
-    q0 [rad]: initial joints (empty = keyframe ``keyframe`` or zeros);
-    max_joint_speed_rad_s [rad/s]: a run whose joint speed norm |dq_r| exceeds this is declared diverged."""
+    """model: the robot's MJCF (a bundled name in robot_node/models or a path), which Pinocchio loads;
+    scene: an MJCF that includes the robot plus its environment, which MuJoCo loads (empty = model);
+    site: tool site name; q0 [rad]: initial joints (empty = keyframe ``keyframe`` or zeros);
+    max_joint_speed_rad_s [rad/s]: a run whose joint speed norm |dq_r| exceeds this is declared diverged;
+    rate_limit_nm_s [N·m/s]: torque-rate limit of the commanded torque (0 = none);
+    velocity_limits_rad_s [rad/s]: per joint, counted when exceeded (empty = not checked)."""
 
     model: str = "planar2dof.xml"
+    scene: str = ""
     site: str = "tool"
     keyframe: str = "home"
     q0: tuple[float, ...] = ()
     max_joint_speed_rad_s: float = 20.0
+    rate_limit_nm_s: float = 0.0
+    velocity_limits_rad_s: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         _positive(self.max_joint_speed_rad_s, "max_joint_speed_rad_s")
+        _positive(self.rate_limit_nm_s, "rate_limit_nm_s", allow_zero=True)
+        for v in self.velocity_limits_rad_s:
+            _positive(v, "velocity_limits_rad_s")
 
 
 @dataclass(frozen=True)
 class ControllerSection:
     """name: controller by name; axes: task axes of the tool position, e.g. "xyz" or "xz";
-    kp [N/m] and kd [N·s/m] per task axis (one value broadcasts)."""
+    kp [N/m] and kd [N·s/m] per task axis (one value broadcasts).
+    cartesian_impedance only (6-D task, ``axes`` must be "xyz"): ko [N·m/rad], do [N·m·s/rad] isotropic
+    orientation stiffness and damping; kn [N·m/rad], dn [N·m·s/rad] null-space posture stiffness and
+    damping; tank_init_J, tank_max_J [J]: the energy tank that keeps the posture stiffness passive."""
 
     name: str = "cartesian_pd"
     axes: str = "xyz"
     kp: tuple[float, ...] = (500.0,)
     kd: tuple[float, ...] = (40.0,)
+    ko: float = 50.0
+    do: float = 5.0
+    kn: float = 10.0
+    dn: float = 2.0
+    tank_init_J: float = 0.5
+    tank_max_J: float = 1.0
 
     def __post_init__(self) -> None:
         _choice(self.name, CONTROLLERS, "name")
@@ -105,6 +127,12 @@ class ControllerSection:
                 raise ConfigError(f"{key} needs 1 or {len(self.axes)} values, got {len(gains)}")
             for g in gains:
                 _positive(g, f"{key}")
+        for key in ("ko", "do", "kn", "dn", "tank_init_J", "tank_max_J"):
+            _positive(getattr(self, key), key, allow_zero=True)
+        if self.tank_init_J > self.tank_max_J:
+            raise ConfigError(f"tank_init_J = {self.tank_init_J} exceeds tank_max_J = {self.tank_max_J}")
+        if self.name == "cartesian_impedance" and self.axes != "xyz":
+            raise ConfigError(f"axes = '{self.axes}': cartesian_impedance needs the full task, 'xyz'")
 
     def gain(self, key: str) -> np.ndarray:
         """kp or kd as a vector over the task axes, shape (len(axes),)."""
@@ -113,15 +141,24 @@ class ControllerSection:
 
 @dataclass(frozen=True)
 class ReferenceSection:
-    """kind: "point" (regulation); point [m]: the target tool position in world coordinates, shape (3,)."""
+    """kind "point": regulation to ``point`` [m], shape (3,).
+    kind "circle": in the horizontal plane through ``center`` [m], shape (3,), radius_m [m], period_s [s],
+    counter-clockwise from center + (radius, 0, 0), commanded depth_m [m] below the plane (into a table)."""
 
     kind: str = "point"
     point: tuple[float, ...] = (0.5, 0.0, 0.5)
+    center: tuple[float, ...] = (0.5, 0.0, 0.21)
+    radius_m: float = 0.1
+    period_s: float = 5.0
+    depth_m: float = 0.0
 
     def __post_init__(self) -> None:
         _choice(self.kind, REFERENCE_KINDS, "kind")
-        if len(self.point) != 3:
-            raise ConfigError(f"point needs 3 values [m], got {len(self.point)}")
+        for key in ("point", "center"):
+            if len(getattr(self, key)) != 3:
+                raise ConfigError(f"{key} needs 3 values [m], got {len(getattr(self, key))}")
+        _positive(self.radius_m, "radius_m", allow_zero=True)
+        _positive(self.period_s, "period_s")
 
 
 @dataclass(frozen=True)
@@ -224,9 +261,16 @@ class Scenario:
             self.tdpa.check_schur(self.scenario.ts_s, k.shape[0] if k.ndim == 2 else k.size)
 
     def model_path(self) -> Path:
-        """The MJCF file of ``robot.model``: a path (relative to the config's folder) or a bundled name."""
+        """The robot's MJCF (``robot.model``), for Pinocchio: a path (relative to the config's folder) or a bundled name."""
+        return self._find_model(self.robot.model, "robot.model")
+
+    def scene_path(self) -> Path:
+        """The MJCF that MuJoCo loads: ``robot.scene``, or the model when empty."""
+        return self._find_model(self.robot.scene, "robot.scene") if self.robot.scene else self.model_path()
+
+    def _find_model(self, name: str, key: str) -> Path:
         candidates = []
-        given = Path(self.robot.model).expanduser()
+        given = Path(name).expanduser()
         if given.is_absolute():
             candidates.append(given)
         else:
@@ -238,7 +282,7 @@ class Scenario:
             if c.is_file():
                 return c.resolve()
         names = sorted(p.name for p in bundled_models_dir().glob("*.xml"))
-        raise ConfigError(f"robot.model = '{self.robot.model}' not found; bundled models: {', '.join(names)}")
+        raise ConfigError(f"{key} = '{name}' not found; bundled models: {', '.join(names)}")
 
 
 def bundled_models_dir() -> Path:

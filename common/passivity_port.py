@@ -39,6 +39,7 @@ class PassivityPort:
         if not epsilon >= 0:
             raise LocalError(f"epsilon must be >= 0, got {epsilon}")
         self.kind = kind
+        self.impedance = kind == "impedance"
         self.ts = float(ts_s)
         self.epsilon = float(epsilon)
         self.enabled = enabled
@@ -53,8 +54,8 @@ class PassivityPort:
         self.shortage = 0.0  # [J] passivity-shortage credit S
         self.coef = 0.0  # last alpha [N·m·s/rad] or beta [rad/(N·m·s)]
         self.coef_max = 0.0
-        self.w = 0.0  # balance after this step's control [J]; < 0 only where the gate blocked
-        self.w_min = 0.0
+        self.w = 0.0  # balance after this step's control [J]; < 0 only where the gate blocked or disabled
+        self.w_min = 0.0  # the lowest such balance [J]
         self.active_steps = 0
         self.gated_steps = 0
 
@@ -80,26 +81,26 @@ class PassivityPort:
         else:
             self.e_out -= ts * p
         w = self.e_peer - self.e_out + self.e_diss + self.shortage
-        acted_on = v if self.kind == "impedance" else f
         coef = 0.0
         if w < 0.0 and self.enabled:
+            acted_on = v if self.impedance else f
             x2 = acted_on.dot(acted_on)
             if x2 > self.epsilon:
                 coef = -w / (ts * x2)
-                self.e_diss += ts * coef * x2
-                w = self.e_peer - self.e_out + self.e_diss + self.shortage
+                self.e_diss -= w  # = ts * coef * x2: the balance returns to exactly zero
+                w = 0.0
                 self.active_steps += 1
+                if coef > self.coef_max:
+                    self.coef_max = coef
             else:
                 self.gated_steps += 1
         self.coef = coef
-        if coef > self.coef_max:
-            self.coef_max = coef
         self.w = w
         if w < self.w_min:
             self.w_min = w
         if coef == 0.0:
-            return f if self.kind == "impedance" else v
-        return f + coef * v if self.kind == "impedance" else v + coef * f
+            return f if self.impedance else v
+        return f + coef * v if self.impedance else v + coef * f
 
     @property
     def energy(self) -> float:

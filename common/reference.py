@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from common.config import ReferenceSection
@@ -19,6 +21,25 @@ class PointReference:
         return self.x, self.xd
 
 
-def build_reference(cfg: ReferenceSection) -> PointReference:
+class CircleReference:
+    """A circle in the horizontal plane through ``center`` [m], shape (3,), of ``radius`` [m] and
+    ``period`` [s], counter-clockwise from center + (radius, 0, 0), commanded ``depth`` [m] below it."""
+
+    def __init__(self, center: np.ndarray, radius: float, period: float, depth: float = 0.0) -> None:
+        self.center = np.asarray(center, dtype=float).reshape(3) - np.array([0.0, 0.0, depth])
+        self.radius = radius
+        self.omega = 2.0 * np.pi / period
+
+    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """(x_ref, xd_ref) at time ``t_s`` [s] since the session start; fresh arrays each call."""
+        c, s = math.cos(self.omega * t_s), math.sin(self.omega * t_s)
+        r, rw = self.radius, self.radius * self.omega
+        x = self.center + np.array([r * c, r * s, 0.0])
+        return x, np.array([-rw * s, rw * c, 0.0])
+
+
+def build_reference(cfg: ReferenceSection) -> PointReference | CircleReference:
     """The reference named by ``cfg.kind`` (validated by the config)."""
+    if cfg.kind == "circle":
+        return CircleReference(np.asarray(cfg.center), cfg.radius_m, cfg.period_s, cfg.depth_m)
     return PointReference(np.asarray(cfg.point))

@@ -25,6 +25,7 @@ FIELDS: dict[str, tuple[int | str, ...]] = {
     "E_obs": (),  # observed channel energy, eq. 9 [J]
     "x_ref": (3,), "x_r": (3,), "x_c": (3,),  # reference, real and cloud tool position [m]
     "drift": (),  # |q_c - q_rd| [rad]
+    "f_contact": (),  # normal contact force on the tool [N]
 }
 
 

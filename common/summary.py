@@ -1,7 +1,10 @@
 """Run summaries computed from a run log, on one set of definitions for lockstep and real runs.
 
-Tracking error is the distance of the *real* robot's tool from the reference, ``|x_ref - x_r|`` [m];
-drift is ``|q_c - q_rd|`` [rad], the cloud's virtual robot against the robot position it received.
+Tracking error is the distance of the *real* robot's tool from the reference at the same instant,
+``|x_ref - x_r|`` [m]; drift is ``|q_c - q_rd|`` [rad], the cloud's virtual robot against the robot
+position it received. The MSE figures cover the evaluation window, ``t >= evaluation_start_s``:
+``mse_m2`` in the horizontal (table) plane, x and y only, since a reference commanded into a table
+is no error along z; ``mse_3d_m2`` in all three axes.
 """
 
 from __future__ import annotations
@@ -29,9 +32,13 @@ def _min(a: np.ndarray) -> float:
     return float(np.nanmin(a)) if a.size and not np.all(np.isnan(a)) else 0.0
 
 
-def tracking_summary(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+def tracking_summary(arrays: dict[str, np.ndarray], *, evaluation_start_s: float = 0.0) -> dict[str, Any]:
     """Error, drift, PC and energy figures of the recorded rows of a log (see module doc)."""
-    err = np.linalg.norm(arrays["x_ref"] - arrays["x_r"], axis=1)
+    diff = arrays["x_ref"] - arrays["x_r"]
+    err = np.linalg.norm(diff, axis=1)
+    window = arrays["t"] >= evaluation_start_s
+    in_window = diff[window]
+    contact = arrays["f_contact"][window]
     drift = arrays["drift"]
     margin = passivity_margin(arrays["E_obs"], arrays["S1"], arrays["S2"])
     finite = err[np.isfinite(err)]
@@ -45,6 +52,12 @@ def tracking_summary(arrays: dict[str, np.ndarray]) -> dict[str, Any]:
         "energy_obs_min_J": _min(arrays["E_obs"]),
         "shortage_J": float(arrays["S1"][-1] + arrays["S2"][-1]) if len(err) else 0.0,
         "passivity_margin_min_J": _min(margin),
+        "evaluation_start_s": evaluation_start_s,
+        "mse_m2": float(np.mean(np.sum(in_window[:, :2] ** 2, axis=1))) if len(in_window) else math.nan,
+        "mse_3d_m2": float(np.mean(np.sum(in_window**2, axis=1))) if len(in_window) else math.nan,
+        "contact_force_mean_N": float(np.mean(contact)) if len(contact) else 0.0,
+        "contact_force_max_N": _max(contact),
+        "contact_fraction": float(np.mean(contact > 0.0)) if len(contact) else 0.0,
         "passivity_ok": bool(np.all(margin >= -PASSIVITY_TOL_J)) if len(err) else True,
     }
 

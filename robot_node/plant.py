@@ -14,12 +14,15 @@ class MujocoPlant:
     """A torque-controlled arm in MuJoCo whose every hinge joint has one ``motor`` actuator.
 
     Each step is ``sense()`` (kinematics at the current state, then read ``q``, ``dq``, ``tool``)
-    followed by ``apply(tau)``, which takes the torque *without gravity* [N·m], shape (n,), adds g(q) as the robot's
-    firmware would, clamps to the actuators' ``ctrlrange`` and steps ``timestep`` [s].
+    followed by ``apply(tau)``, which takes the torque *without gravity* [N·m], shape (n,), limits its
+    rate to ``rate_limit`` [N·m/s] (0 = none) as libfranka does, adds g(q) as the robot's firmware
+    would, clamps the total to the actuators' ``ctrlrange`` and steps ``timestep`` [s]. Each limit
+    counts the steps in which it bit; ``velocity_limits`` [rad/s], shape (n,), are only counted.
     """
 
     def __init__(self, model_path: str | Path, site: str, *, keyframe: str = "home",
-                 q0: tuple[float, ...] = ()) -> None:
+                 q0: tuple[float, ...] = (), rate_limit: float = 0.0,
+                 velocity_limits: tuple[float, ...] = ()) -> None:
         try:
             self.model = mujoco.MjModel.from_xml_path(str(model_path))
         except ValueError as exc:
@@ -41,10 +44,26 @@ class MujocoPlant:
         self.tau_limit = np.abs(m.actuator_ctrlrange[np.argsort(dof_of_actuator)]).min(axis=1)
         # ctrl[i] drives dof dof_of_actuator[i]; None where that is the identity (skip a gather)
         self._order = None if np.array_equal(dof_of_actuator, np.arange(self.n)) else dof_of_actuator
-        self._limit_min = float(self.tau_limit.min())  # cheap first test in apply()
         self.damping = m.dof_damping.copy()  # viscous D [N·m·s/rad], shape (n,)
+        if velocity_limits and len(velocity_limits) != self.n:
+            raise ConfigError(f"robot.velocity_limits_rad_s has {len(velocity_limits)} values, "
+                              f"the model has {self.n} joints")
+        self.velocity_limits = np.asarray(velocity_limits, dtype=float) if velocity_limits else None
+        self.max_delta = rate_limit * self.ts  # [N·m] per step; 0 = no rate limit
+        self.tip_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] == m.site_bodyid[self.site_id]
+                          and m.geom_contype[i] | m.geom_conaffinity[i]}
+        self._wrench = np.zeros(6)
         self.saturated_steps = 0  # steps in which any joint hit its torque limit
+        self.rate_limited_steps = 0  # steps in which the torque-rate limit bit
+        self.velocity_limited_steps = 0  # steps in which any joint exceeded its velocity limit
         self.reset(keyframe=keyframe, q0=q0)
+
+    @classmethod
+    def from_scenario(cls, scenario) -> "MujocoPlant":
+        """The plant of a :class:`common.config.Scenario` (MuJoCo loads ``robot.scene``)."""
+        r = scenario.robot
+        return cls(scenario.scene_path(), r.site, keyframe=r.keyframe, q0=r.q0, rate_limit=r.rate_limit_nm_s,
+                   velocity_limits=r.velocity_limits_rad_s)
 
     def reset(self, *, keyframe: str = "home", q0: tuple[float, ...] = ()) -> None:
         m, d = self.model, self.data
@@ -58,10 +77,13 @@ class MujocoPlant:
             if key >= 0:
                 mujoco.mj_resetDataKeyframe(m, d, key)
         mujoco.mj_forward(m, d)
+        self._last_tau = np.zeros(self.n)  # the rate limiter starts from rest
 
     def sense(self) -> None:
         """Compute position- and velocity-dependent quantities at the current state (mj_step1)."""
         mujoco.mj_step1(self.model, self.data)
+        if self.velocity_limits is not None and (np.abs(self.data.qvel) > self.velocity_limits).any():
+            self.velocity_limited_steps += 1
 
     @property
     def q(self) -> np.ndarray:
@@ -90,10 +112,28 @@ class MujocoPlant:
 
     def apply(self, tau: np.ndarray) -> None:
         """Command ``tau`` [N·m] (without gravity) plus gravity compensation and integrate (mj_step2)."""
+        if self.max_delta:
+            last = self._last_tau
+            if np.abs(tau - last).max() > self.max_delta:
+                self.rate_limited_steps += 1
+                tau = np.minimum(np.maximum(tau, last - self.max_delta), last + self.max_delta)
+            self._last_tau = tau
         total = tau + self.gravity()
         limit = self.tau_limit
-        if np.abs(total).max() > self._limit_min and (np.abs(total) > limit).any():
+        clipped = np.minimum(np.maximum(total, -limit), limit)
+        if not (clipped == total).all():
             self.saturated_steps += 1
-            total = np.minimum(np.maximum(total, -limit), limit)
+            total = clipped
         self.data.ctrl[:] = total if self._order is None else total[self._order]
         mujoco.mj_step2(self.model, self.data)
+
+    def contact_force(self) -> float:
+        """Normal force [N] on the tool body's colliding geoms in the last step (after ``apply``)."""
+        m, d = self.model, self.data
+        total = 0.0
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.geom1 in self.tip_geoms or c.geom2 in self.tip_geoms:
+                mujoco.mj_contactForce(m, d, i, self._wrench)
+                total += self._wrench[0]
+        return total

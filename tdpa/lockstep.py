@@ -44,8 +44,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     """
     sc = scenario.scenario
     ts, seed = sc.ts_s, sc.seed
-    plant = MujocoPlant(scenario.model_path(), scenario.robot.site, keyframe=scenario.robot.keyframe,
-                        q0=scenario.robot.q0)
+    plant = MujocoPlant.from_scenario(scenario)
     if abs(plant.ts - ts) > 1e-12:
         raise ConfigError(f"scenario.ts_s = {ts} differs from the model's timestep {plant.ts}")
     robot = RobotCore.from_scenario(scenario, plant.damping)
@@ -58,6 +57,9 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     log = RunLog(steps, plant.n)
     a = log.arrays
     scalars = log.scalars
+    log_q_r, log_dq_r, log_q_c, log_dq_c, log_q_rd = a["q_r"], a["dq_r"], a["q_c"], a["dq_c"], a["q_rd"]
+    log_tau_c, log_tau_d, log_tau_r = a["tau_c"], a["tau_d"], a["tau_r"]
+    log_x_ref, log_x_r, log_x_c = a["x_ref"], a["x_r"], a["x_c"]
     rp, cp = robot.port, cloud.port
     speed_limit = scenario.robot.max_joint_speed_rad_s
     ts_ns = int(round(ts * 1e9))
@@ -80,24 +82,27 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         cs = cloud.step(now_ns=now, inbox=up_ch.receive(now))
         for data in cs.outbox:
             down_ch.send(now, data)
-        a["x_r"][k] = plant.tool  # at q_r,k: sense() ran the kinematics
+        log_x_r[k] = plant.tool  # at q_r,k: sense() ran the kinematics
         plant.apply(rs.tau)
 
-        a["q_r"][k] = q
-        a["dq_r"][k] = dq
-        a["q_c"][k] = cloud.q_c
-        a["dq_c"][k] = cloud.dq_c
-        a["q_rd"][k] = cloud.q_rd
-        a["tau_c"][k] = cloud.tau_c
-        a["tau_d"][k] = robot.tau_d
-        a["tau_r"][k] = rs.tau
-        a["x_ref"][k] = cloud.x_ref if cloud.started else x_ref0
-        a["x_c"][k] = cloud.controller.x if cloud.started else np.nan
+        log_q_r[k] = q
+        log_dq_r[k] = dq
+        log_q_c[k] = cloud.q_c
+        log_dq_c[k] = cloud.dq_c
+        log_q_rd[k] = cloud.q_rd
+        log_tau_c[k] = cloud.tau_c
+        log_tau_d[k] = robot.tau_d
+        log_tau_r[k] = rs.tau
+        if cloud.started:
+            log_x_ref[k] = cloud.x_ref
+            log_x_c[k] = cloud.controller.x
+        else:
+            log_x_ref[k] = x_ref0
         d = cloud.q_c - cloud.q_rd
         scalars[k] = (k * ts, rp.coef, cp.coef,  # order of common.runlog.SCALARS
                       rp.e_in, rp.e_out, rp.e_diss, rp.shortage, rp.w,
                       cp.e_in, cp.e_out, cp.e_diss, cp.shortage, cp.w,
-                      rp.energy + cp.energy, math.sqrt(d.dot(d)))
+                      rp.energy + cp.energy, math.sqrt(d.dot(d)), plant.contact_force())
         log.steps = k + 1
         if on_step is not None:
             on_step(k, robot, cloud)
@@ -112,7 +117,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         "sim_time_s": sim_time,
         "wall_s": wall,
         "realtime_factor": sim_time / wall if wall > 0 else float("inf"),
-        **tracking_summary(rows),
+        **tracking_summary(rows, evaluation_start_s=sc.evaluation_start_s),
         "stable": not diverged_reason,
         "diverged": diverged_reason or None,
         "w1_min_J": rp.w_min,
@@ -120,9 +125,11 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         "pc_active_steps": {"robot": rp.active_steps, "cloud": cp.active_steps},
         "pc_gated_steps": {"robot": rp.gated_steps, "cloud": cp.gated_steps},
         "torque_saturated_steps": plant.saturated_steps,
+        "torque_rate_limited_steps": plant.rate_limited_steps,
+        "velocity_limited_steps": plant.velocity_limited_steps,
         "passivity_tol_J": PASSIVITY_TOL_J,
         "packets": _packets(up_ch, down_ch, robot, cloud),
-        "config": {"tdpa": _section(scenario.tdpa), "netem": {
+        "config": {"tdpa": _section(scenario.tdpa), "reference": _section(scenario.reference), "netem": {
             "up": _section(scenario.netem.up), "down": _section(scenario.netem.down)}},
     }
     result = SimResult(summary, log)

@@ -51,6 +51,7 @@ def test_bad_variant_is_a_usage_error(runner) -> None:
     assert res.exit_code == 2 and "is not one of no-tdpa, baseline, modified" in res.output
 
 
-def test_presets_lists_planar(runner) -> None:
+def test_presets_lists_the_bundled_scenarios(runner) -> None:
     res = runner.invoke(main, ["presets"])
-    assert res.exit_code == 0 and res.output.startswith("planar-fig5")
+    names = [line.split()[0] for line in res.output.splitlines()]
+    assert res.exit_code == 0 and names == ["fr3-circle", "planar-fig5"]

@@ -88,7 +88,7 @@ def _state_fields(**change):
     ({"e_in": -1.0}, "e_in"),
     ({"e_in": 1}, "e_in"),
     ({"dq": np.zeros(N - 1).tobytes()}, "vector 0 must be 56 bytes"),
-    ({"q": np.array([0, 0, 0, np.inf, 0, 0, 0]).tobytes()}, "vector 1 holds non-finite"),
+    ({"q": np.array([0, 0, 0, np.inf, 0, 0, 0]).tobytes()}, "a vector holds non-finite"),
     ({"q": [0.0] * N}, "vector 1 must be"),
 ])
 def test_invalid_fields_name_the_problem(change, message) -> None:

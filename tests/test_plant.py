@@ -49,7 +49,7 @@ def test_pinocchio_matches_mujoco_kinematics() -> None:
         q = rng.uniform(-np.pi, np.pi, plant.n)
         plant.data.qpos[:] = q
         plant.sense()
-        x, jac = pin_model.tool_kinematics(q)
+        x, _, jac = pin_model.tool_kinematics(q)
         np.testing.assert_allclose(x, plant.tool, atol=1e-9)
         jac_mj = np.zeros((3, plant.n))
         import mujoco

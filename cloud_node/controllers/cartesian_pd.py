@@ -28,12 +28,12 @@ class CartesianPD:
         self.damping_power = 0.0
 
     @classmethod
-    def from_config(cls, cfg: ControllerSection, model: PinocchioModel) -> "CartesianPD":
+    def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianPD":
         return cls(model, cfg.axes, cfg.gain("kp"), cfg.gain("kd"))
 
     def compute(self, q: np.ndarray, dq: np.ndarray, x_ref: np.ndarray, xd_ref: np.ndarray) -> np.ndarray:
         """Torque [N·m], shape (n,), at joints q [rad], dq [rad/s]; x_ref [m], xd_ref [m/s], shape (3,)."""
-        x, jac = self.model.tool_kinematics(q)
+        x, _, jac = self.model.tool_kinematics(q)
         j = jac[:3]
         xd = j @ dq
         self.x = x

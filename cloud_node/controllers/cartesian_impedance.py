@@ -1,0 +1,82 @@
+"""Cartesian impedance for a redundant arm: paper eq. 16 plus orientation and a null-space posture.
+
+``tau = Jp^T (K_p (x_ref - x) + K_d (xd_ref - xd))``                    translation (eq. 16)
+``    + Jo^T (k_o log(R_ref R^T) - d_o w)``                              orientation
+``    + gamma N k_n (q_n - q) - d_n N dq``                               posture in the null space
+
+Each term is passive w.r.t. (-dq, tau) on its own: translation and orientation are springs with the
+potentials ``½ x~^T K_p x~`` and ``½ k_o theta²`` (geodesic angle) plus dampers. ``N = I - J^T (J J^T +
+λ² I)^-1 J`` is symmetric positive semi-definite, so the null-space damper only dissipates. A projected posture spring is not
+the gradient of any potential, so it draws on an energy tank (Ferraguti et al. 2013) that the null-space
+damper refills: ``gamma`` in [0, 1] scales the spring so that the tank never goes below zero.
+The orientation reference and the posture are the tool orientation and joints at the session start.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from cloud_node.model import PinocchioModel
+from common.config import ControllerSection
+
+_LAMBDA2 = 1e-8  # (damping of the pseudo-inverse)^2: regularises only near singularities
+
+
+class CartesianImpedance:
+    """kp [N/m], kd [N·s/m]: shape (3,). ko [N·m/rad], do [N·m·s/rad], kn [N·m/rad], dn [N·m·s/rad]: scalars.
+
+    After ``compute``: ``x`` [m], shape (3,); ``damping_power`` [W], the dissipation of the translational
+    and rotational dampers (the passivity excess that shortage augmentation may credit, eq. 22);
+    ``tank`` [J] and ``gamma`` [-] of the posture spring.
+    """
+
+    def __init__(self, model: PinocchioModel, kp: np.ndarray, kd: np.ndarray, *, ko: float, do: float,
+                 kn: float, dn: float, tank_init: float, tank_max: float, ts_s: float) -> None:
+        self.model = model
+        # the 6-D task as one wrench: [force; moment] = k6 * [x~; log(R_ref R^T)] + d6 * ([xd_ref; 0] - J dq)
+        self.k6 = np.concatenate([np.asarray(kp, dtype=float).reshape(3), np.full(3, ko)])
+        self.d6 = np.concatenate([np.asarray(kd, dtype=float).reshape(3), np.full(3, do)])
+        self.kn, self.dn = kn, dn
+        self.tank, self.tank_max, self.ts = tank_init, tank_max, ts_s
+        self.gamma = 1.0
+        self.r_ref: np.ndarray | None = None
+        self.q_n: np.ndarray | None = None
+        self.x = np.zeros(3)
+        self.damping_power = 0.0
+        self._err = np.zeros(6)
+        self._vel_ref = np.zeros(6)
+        self._reg = _LAMBDA2 * np.eye(6)
+
+    @classmethod
+    def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianImpedance":
+        return cls(model, cfg.gain("kp"), cfg.gain("kd"), ko=cfg.ko, do=cfg.do, kn=cfg.kn, dn=cfg.dn,
+                   tank_init=cfg.tank_init_J, tank_max=cfg.tank_max_J, ts_s=ts_s)
+
+    def compute(self, q: np.ndarray, dq: np.ndarray, x_ref: np.ndarray, xd_ref: np.ndarray) -> np.ndarray:
+        """Torque [N·m], shape (n,), at q [rad], dq [rad/s], shape (n,); x_ref [m], xd_ref [m/s], shape (3,)."""
+        x, rot, jac = self.model.tool_kinematics(q)
+        if self.r_ref is None:
+            self.r_ref, self.q_n = rot, q.copy()
+        twist = jac @ dq  # [xd; w]
+        err, vel_ref = self._err, self._vel_ref
+        err[:3] = x_ref - x
+        err[3:] = pin.log3(self.r_ref @ rot.T)
+        vel_ref[:3] = xd_ref
+        damp = self.d6 * (vel_ref - twist)
+        tau = jac.T @ (self.k6 * err + damp)
+        # null space of the 6-D task: N v = v - J^T (J J^T + λ² I)^-1 J v; N is symmetric PSD, eigenvalues in (0, 1]
+        pinv_t = np.linalg.solve(jac @ jac.T + self._reg, jac)
+        n_dq = dq - jac.T @ (pinv_t @ dq)
+        e_n = self.kn * (self.q_n - q)
+        tau_spring = e_n - jac.T @ (pinv_t @ e_n)
+        # tank: refilled by the null-space damper (power dn dq^T N dq >= 0), drained by the spring's power
+        refill = self.dn * float(dq @ n_dq)
+        drain = float(dq @ tau_spring)
+        budget = self.tank + self.ts * refill
+        gamma = 1.0 if self.ts * drain <= budget else max(0.0, budget / (self.ts * drain))
+        self.tank = min(self.tank_max, budget - self.ts * gamma * drain)
+        self.gamma = gamma
+        self.x = x
+        self.damping_power = float(twist @ (self.d6 * twist))
+        return tau + gamma * tau_spring - self.dn * n_dq
