@@ -79,3 +79,89 @@ def presets() -> None:
     """List the bundled scenario presets."""
     for name in preset_names():
         click.echo(f"{name:16s} {load_scenario(name).scenario.description}")
+
+
+def _floats(ctx: click.Context, param: click.Parameter, value: str) -> list[float]:
+    try:
+        out = [float(v) for v in value.split(",") if v.strip()]
+    except ValueError:
+        raise click.BadParameter(f"'{value}' is not a comma-separated list of numbers") from None
+    if not out or any(v < 0 for v in out):
+        raise click.BadParameter("give one or more non-negative numbers, e.g. 0,40,80")
+    return out
+
+
+@main.command(epilog="""\b
+Examples:
+  tdpa sweep fr3-circle --rtt-ms 0,20,40,60,80,100,120,140,160,180,200,220,240 \\
+      --variants no-tdpa,baseline,modified --seeds 3 --jobs 2 --out runs/sweep
+  tdpa sweep planar-fig5 --rtt-ms 0,100,200 --variants baseline,modified --set tdpa.eta=0.5""")
+@click.argument("scenario")
+@click.option("--rtt-ms", "rtts", required=True, callback=_floats, help="Round-trip delays [ms], comma-separated; split evenly over the two directions.")
+@click.option("--variants", "variants", default=("baseline,modified",), multiple=True, callback=_variants,
+              help="Comma-separated variants (default baseline,modified).")
+@click.option("--seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1 per point.")
+@click.option("--jobs", type=click.IntRange(1), default=None, help="Worker processes (default: CPU count).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key, for every run.")
+@click.option("--keep-logs", is_flag=True, help="Keep every run's log.npz and summary.json under OUT/runs/.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output folder (default runs/sweep-SCENARIO).")
+def sweep(scenario: str, rtts: list[float], variants: list[str], seeds: int, jobs: int | None,
+          overrides: tuple[str, ...], keep_logs: bool, out: Path | None) -> None:
+    """Run SCENARIO at every RTT x variant x seed in lockstep, in parallel.
+
+    Writes OUT/sweep.csv, OUT/sweep.json (one row per run) and OUT/mse_vs_rtt.png (cf. paper Fig. 7),
+    and prints a table of the mean in-plane MSE per RTT and variant.
+    """
+    import os
+
+    from tdpa.plots import mse_vs_rtt
+    from tdpa.report import sweep_table
+    from tdpa.sweep import RunSpec, sweep as run_sweep, write_rows
+
+    load_scenario(scenario, overrides=list(overrides))  # fail fast, before any process starts
+    out = out or Path("runs") / f"sweep-{Path(scenario).stem}"
+    specs = [RunSpec(scenario, rtt, v, s, tuple(overrides)) for rtt in rtts for v in variants for s in range(seeds)]
+    jobs = jobs or os.cpu_count() or 1
+    with click.progressbar(length=len(specs), label=f"{len(specs)} runs on {jobs} processes",
+                           file=click.get_text_stream("stderr")) as bar:
+        rows = run_sweep(specs, jobs=jobs, runs_dir=out / "runs" if keep_logs else None,
+                         on_done=lambda row: bar.update(1))
+    files = write_rows(out, rows, {"scenario": scenario, "rtt_ms": rtts, "variants": variants, "seeds": seeds,
+                                   "overrides": list(overrides)})
+    files.append(mse_vs_rtt(rows, out / "mse_vs_rtt.png", title=f"{scenario}: in-plane MSE over RTT"))
+    click.echo(sweep_table(rows))
+    click.echo("wrote " + ", ".join(str(f) for f in files))
+
+
+@main.command(epilog="""\b
+Examples:
+  tdpa sim fr3-circle --variant baseline,modified --out runs/fig8
+  tdpa plot runs/fig8/baseline runs/fig8/modified --out fig8.png""")
+@click.argument("run_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, exists=True, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Image file (default RUN_DIR/fig8.png for one run, ./fig8.png for several).")
+def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
+    """Plot runs in the style of the paper's Fig. 8, one column per RUN_DIR.
+
+    Rows: the real path x_r, the cloud's virtual path x_c and the reference in the table plane; the
+    height above the table; alpha; beta.
+    """
+    from tdpa.plots import run_figure
+
+    out = out or (run_dirs[0] / "fig8.png" if len(run_dirs) == 1 else Path("fig8.png"))
+    click.echo(f"wrote {run_figure(list(run_dirs), out)}")
+
+
+@main.command(epilog="""\b
+Examples:
+  tdpa bench                 # lockstep speed of planar-fig5 and fr3-circle, plus a profile
+  tdpa bench --repeat 9 --out runs/bench""")
+@click.option("--repeat", type=click.IntRange(1), default=5, show_default=True, help="Runs per scenario.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs/bench"), show_default=True)
+def bench(repeat: int, out: Path) -> None:
+    """Measure lockstep speed (real-time factor, median and best of REPEAT) against a reference
+    workload timed in the same run, and profile one FR3 run by component. Writes OUT/bench.json."""
+    from tdpa.bench import lockstep_bench
+
+    click.echo(lockstep_bench(repeat=repeat, out=out))

@@ -40,3 +40,27 @@ def side_by_side(summaries: list[dict[str, Any]]) -> str:
     lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
              for r in rows]
     return "\n".join([f"{summaries[0]['scenario']} (seed {summaries[0]['seed']})", *lines])
+
+
+def sweep_table(rows: list[dict[str, Any]]) -> str:
+    """Mean in-plane MSE [m²] per RTT (rows) and variant (columns); 'unstable k/n' where seeds diverged."""
+    from tdpa.sweep import aggregate
+
+    agg = {(a["rtt_ms"], a["variant"]): a for a in aggregate(rows)}
+    variants = list(dict.fromkeys(r["variant"] for r in rows))
+    rtts = sorted({r["rtt_ms"] for r in rows})
+    head = ["RTT [ms]", *variants]
+    body = []
+    for rtt in rtts:
+        cells = [f"{rtt:g}"]
+        for v in variants:
+            a = agg.get((rtt, v))
+            if a is None:
+                cells.append("")
+            elif a["stable"] < a["runs"]:
+                cells.append(f"unstable {a['runs'] - a['stable']}/{a['runs']}")
+            else:
+                cells.append(f"{a['mse_mean']:.2e}" + ("" if a["passivity_ok"] == a["runs"] else " (!passive)"))
+        body.append(cells)
+    widths = [max(len(r[i]) for r in [head, *body]) for i in range(len(head))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in [head, *body])

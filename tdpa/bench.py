@@ -1,0 +1,90 @@
+"""Lockstep speed: real-time factors against a reference workload timed in the same run, and a profile.
+
+The box may be shared and noisy, so every scenario run is bracketed by a fixed numpy/Python reference
+workload; ``step_in_ref_units`` (one lockstep step's time divided by one reference unit's) changes far
+less with the machine's load than the raw real-time factor does.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import pstats
+import statistics
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from common.config import load_scenario
+from common.summary import write_summary
+from tdpa.lockstep import simulate
+
+SCENARIOS = ("planar-fig5", "fr3-circle")
+# what the profile groups under each component: (file suffix, function name)
+COMPONENTS = {
+    "cloud controller": [("cartesian_impedance.py", "compute"), ("cartesian_pd.py", "compute")],
+    "cloud core (rest)": [("cloud_node/core.py", "step")],
+    "robot core": [("robot_node/core.py", "step")],
+    "MuJoCo plant": [("plant.py", "sense"), ("plant.py", "apply"), ("plant.py", "contact_force")],
+    "channel (netem)": [("channel.py", "send"), ("channel.py", "receive")],
+    "codec (within cores)": [("codec.py", "encode"), ("codec.py", "decode")],
+}
+
+
+def reference_unit_s(n: int = 20000) -> float:
+    """Seconds per unit of a fixed small-vector workload, alike in kind to a lockstep step."""
+    a, b = np.arange(7.0), np.ones((7, 7))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        c = b @ a
+        float(c.dot(a))
+        np.isfinite(c).all()
+    return (time.perf_counter() - t0) / n
+
+
+def _profile(name: str) -> dict[str, float]:
+    prof = cProfile.Profile()
+    sc = load_scenario(name, overrides=["scenario.duration_s=4", "scenario.evaluation_start_s=1"])
+    prof.runcall(simulate, sc)
+    stats = pstats.Stats(prof).stats  # (file, line, func) -> (cc, nc, tt, ct, callers)
+    total = sum(tt for (_, _, _), (_, _, tt, _, _) in stats.items())
+    shares = {}
+    for comp, keys in COMPONENTS.items():
+        shares[comp] = sum(ct for (f, _, fn), (_, _, _, ct, _) in stats.items()
+                           if any(f.endswith(suffix) and fn == func for suffix, func in keys))
+    # the cores contain the codec and the cloud core contains the controller: report exclusive shares
+    shares["cloud core (rest)"] -= shares["cloud controller"]
+    rest = total - sum(v for k, v in shares.items() if k != "codec (within cores)")
+    shares["lockstep loop and logging"] = rest
+    return {k: v / total for k, v in shares.items()}
+
+
+def lockstep_bench(*, repeat: int, out: Path) -> str:
+    """Run the benchmark, write ``out/bench.json`` and return a report."""
+    results: dict[str, Any] = {"repeat": repeat, "scenarios": {}}
+    lines = []
+    for name in SCENARIOS:
+        sc = load_scenario(name)
+        rtf, ratio = [], []
+        for _ in range(repeat):
+            ref = reference_unit_s()
+            s = simulate(sc).summary
+            ref = (ref + reference_unit_s()) / 2
+            rtf.append(s["realtime_factor"])
+            ratio.append(s["wall_s"] / s["steps"] / ref)
+        entry = {"realtime_factor_median": statistics.median(rtf), "realtime_factor_best": max(rtf),
+                 "realtime_factor_all": rtf, "step_in_ref_units_median": statistics.median(ratio),
+                 "step_us_median": 1e6 * sc.scenario.ts_s / statistics.median(rtf)}
+        results["scenarios"][name] = entry
+        lines.append(f"{name:12s} real-time factor median {entry['realtime_factor_median']:.1f}x, best "
+                     f"{entry['realtime_factor_best']:.1f}x ({entry['step_us_median']:.0f} us/step, "
+                     f"{entry['step_in_ref_units_median']:.1f} reference units/step)")
+    prof = _profile("fr3-circle")
+    results["fr3_profile_share"] = prof
+    lines.append("fr3-circle profile (share of profiled time):")
+    lines += [f"  {k:28s} {v * 100:5.1f} %" for k, v in sorted(prof.items(), key=lambda kv: -kv[1])]
+    out.mkdir(parents=True, exist_ok=True)
+    write_summary(out / "bench.json", results)
+    lines.append(f"wrote {out / 'bench.json'}")
+    return "\n".join(lines)
