@@ -32,8 +32,15 @@ def _min(a: np.ndarray) -> float:
     return float(np.nanmin(a)) if a.size and not np.all(np.isnan(a)) else 0.0
 
 
-def tracking_summary(arrays: dict[str, np.ndarray], *, evaluation_start_s: float = 0.0) -> dict[str, Any]:
-    """Error, drift, PC and energy figures of the recorded rows of a log (see module doc)."""
+ON_SURFACE_M = 0.002  # a tool within 2 mm of the surface counts as on it (contact chatters at 1 kHz)
+
+
+def tracking_summary(arrays: dict[str, np.ndarray], *, evaluation_start_s: float = 0.0,
+                     surface_z: float | None = None) -> dict[str, Any]:
+    """Error, drift, PC and energy figures of the recorded rows of a log (see module doc).
+
+    surface_z [m]: the tool height at which it touches a surface (a table), if the task has one.
+    """
     diff = arrays["x_ref"] - arrays["x_r"]
     err = np.linalg.norm(diff, axis=1)
     window = arrays["t"] >= evaluation_start_s
@@ -58,6 +65,8 @@ def tracking_summary(arrays: dict[str, np.ndarray], *, evaluation_start_s: float
         "contact_force_mean_N": float(np.mean(contact)) if len(contact) else 0.0,
         "contact_force_max_N": _max(contact),
         "contact_fraction": float(np.mean(contact > 0.0)) if len(contact) else 0.0,
+        "on_surface_fraction": (float(np.mean(arrays["x_r"][window, 2] - surface_z < ON_SURFACE_M))
+                                if surface_z is not None and window.any() else None),
         "passivity_ok": bool(np.all(margin >= -PASSIVITY_TOL_J)) if len(err) else True,
     }
 

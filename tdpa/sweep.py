@@ -18,7 +18,7 @@ from common.summary import write_summary
 
 COLUMNS = ["rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_error_m", "final_error_m",
            "alpha_max", "beta_max", "max_drift_rad", "final_drift_rad", "stable", "passivity_ok", "diverged",
-           "sim_time_s", "realtime_factor", "contact_force_mean_N", "contact_fraction",
+           "sim_time_s", "realtime_factor", "contact_force_mean_N", "contact_fraction", "on_surface_fraction",
            "pc_robot_active_frac", "pc_cloud_active_frac", "torque_saturated_steps",
            "torque_rate_limited_steps", "velocity_limited_steps", "shortage_J", "energy_obs_min_J"]
 
@@ -111,6 +111,8 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                     "pc_robot_active_frac": sum(r["pc_robot_active_frac"] for r in rs) / len(rs),
                     "pc_cloud_active_frac": sum(r["pc_cloud_active_frac"] for r in rs) / len(rs),
                     "contact_fraction": sum(r["contact_fraction"] for r in ok) / len(ok) if ok else None,
+                    "on_surface_fraction": (sum(r["on_surface_fraction"] for r in ok) / len(ok)
+                                            if ok and ok[0]["on_surface_fraction"] is not None else None),
                     "sim_time_s_min": min(r["sim_time_s"] for r in rs)})
     return out
 
