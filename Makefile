@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test test-all install clean
+.PHONY: run test test-all bench sweep fig8 install clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,19 @@ test: install
 
 test-all: install
 	$(BIN)/python -m pytest
+
+# Benchmarks and long sweeps stay out of the timed tests.
+bench: install
+	$(BIN)/tdpa bench --repeat 5
+
+# The README's FR3 table and figures (about 5 minutes on 2 cores).
+sweep: install
+	$(BIN)/tdpa sweep fr3-circle --rtt-ms 0,20,40,60,80,100,120,140,160,180,200,220,240 \
+		--variants no-tdpa,baseline,modified --seeds 3 --out runs/sweep-fr3
+
+fig8: install
+	$(BIN)/tdpa sim fr3-circle --variant baseline,modified --out runs/fig8
+	$(BIN)/tdpa plot runs/fig8/baseline runs/fig8/modified --out runs/fig8/fig8.png
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .hypothesis *.egg-info

@@ -31,7 +31,6 @@ class PinocchioModel:
         """At joints q [rad], shape (n,): the tool position [m], shape (3,), its orientation, shape (3, 3),
         and its world-aligned Jacobian, shape (6, n): linear rows [m/rad] first, angular [1/1] after."""
         m, d = self.model, self.data
-        pin.forwardKinematics(m, d, q)
+        jac = pin.computeFrameJacobian(m, d, q, self.frame_id, pin.LOCAL_WORLD_ALIGNED)  # runs the FK too
         pose = pin.updateFramePlacement(m, d, self.frame_id)
-        jac = pin.computeFrameJacobian(m, d, q, self.frame_id, pin.LOCAL_WORLD_ALIGNED)
         return pose.translation.copy(), pose.rotation.copy(), jac

@@ -64,12 +64,16 @@ def _vec(a: np.ndarray) -> bytes:
     return (a if a.dtype == _F64 else a.astype(_F64)).tobytes()
 
 
+_PACK = msgpack.Packer(autoreset=True).pack  # reused: a Packer per call costs more than the packing
+
+
 def encode(packet: Packet) -> bytes:
-    """Encode a packet to bytes."""
-    head = [packet.seq, packet.t_ns, packet.echo_seq, packet.echo_t_ns, float(packet.e_in)]
-    if isinstance(packet, StatePacket):
-        return msgpack.packb([PROTOCOL_VERSION, KIND_STATE, *head, _vec(packet.dq), _vec(packet.q)])
-    return msgpack.packb([PROTOCOL_VERSION, KIND_COMMAND, *head, _vec(packet.tau)])
+    """Encode a packet to bytes (not thread-safe: one shared packer; each node runs one thread)."""
+    if type(packet) is StatePacket:
+        seq, t_ns, echo_seq, echo_t_ns, e_in, dq, q = packet
+        return _PACK([PROTOCOL_VERSION, KIND_STATE, seq, t_ns, echo_seq, echo_t_ns, float(e_in), _vec(dq), _vec(q)])
+    seq, t_ns, echo_seq, echo_t_ns, e_in, tau = packet
+    return _PACK([PROTOCOL_VERSION, KIND_COMMAND, seq, t_ns, echo_seq, echo_t_ns, float(e_in), _vec(tau)])
 
 
 class Decoder:

@@ -27,6 +27,7 @@ class CircleReference:
 
     def __init__(self, center: np.ndarray, radius: float, period: float, depth: float = 0.0) -> None:
         self.center = np.asarray(center, dtype=float).reshape(3) - np.array([0.0, 0.0, depth])
+        self._center = tuple(float(v) for v in self.center)  # plain floats: cheaper in at()
         self.radius = radius
         self.omega = 2.0 * np.pi / period
 
@@ -34,8 +35,8 @@ class CircleReference:
         """(x_ref, xd_ref) at time ``t_s`` [s] since the session start; fresh arrays each call."""
         c, s = math.cos(self.omega * t_s), math.sin(self.omega * t_s)
         r, rw = self.radius, self.radius * self.omega
-        x = self.center + np.array([r * c, r * s, 0.0])
-        return x, np.array([-rw * s, rw * c, 0.0])
+        cx, cy, cz = self._center
+        return np.array((cx + r * c, cy + r * s, cz)), np.array((-rw * s, rw * c, 0.0))
 
 
 def build_reference(cfg: ReferenceSection) -> PointReference | CircleReference:

@@ -32,6 +32,7 @@ class Link:
         return cls(Delay(cfg.delay_ms, cfg.jitter_ms, cfg.distribution), RandomLoss(cfg.loss_pct), seed)
 
     def transmit(self, now_ns: int, size: int) -> list[int]:
-        if self.loss.drop(self.rng):
+        rng = self.rng
+        if self.loss.drop(rng):
             return []
-        return [now_ns + self.delay.sample_ns(self.rng)]
+        return [now_ns + self.delay.sample_ns(rng)]

@@ -44,6 +44,7 @@ class MujocoPlant:
         self.tau_limit = np.abs(m.actuator_ctrlrange[np.argsort(dof_of_actuator)]).min(axis=1)
         # ctrl[i] drives dof dof_of_actuator[i]; None where that is the identity (skip a gather)
         self._order = None if np.array_equal(dof_of_actuator, np.arange(self.n)) else dof_of_actuator
+        self._limit_min = float(self.tau_limit.min())  # a cheap first test in apply()
         self.damping = m.dof_damping.copy()  # viscous D [N·m·s/rad], shape (n,)
         if velocity_limits and len(velocity_limits) != self.n:
             raise ConfigError(f"robot.velocity_limits_rad_s has {len(velocity_limits)} values, "
@@ -120,10 +121,9 @@ class MujocoPlant:
             self._last_tau = tau
         total = tau + self.gravity()
         limit = self.tau_limit
-        clipped = np.minimum(np.maximum(total, -limit), limit)
-        if not (clipped == total).all():
+        if np.abs(total).max() > self._limit_min and (np.abs(total) > limit).any():
             self.saturated_steps += 1
-            total = clipped
+            total = np.minimum(np.maximum(total, -limit), limit)
         self.data.ctrl[:] = total if self._order is None else total[self._order]
         mujoco.mj_step2(self.model, self.data)
 

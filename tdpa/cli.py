@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+import sys
 
 import click
 
@@ -124,7 +125,7 @@ def sweep(scenario: str, rtts: list[float], variants: list[str], seeds: int, job
     specs = [RunSpec(scenario, rtt, v, s, tuple(overrides)) for rtt in rtts for v in variants for s in range(seeds)]
     jobs = jobs or os.cpu_count() or 1
     with click.progressbar(length=len(specs), label=f"{len(specs)} runs on {jobs} processes",
-                           file=click.get_text_stream("stderr")) as bar:
+                           file=sys.stderr) as bar:
         rows = run_sweep(specs, jobs=jobs, runs_dir=out / "runs" if keep_logs else None,
                          on_done=lambda row: bar.update(1))
     files = write_rows(out, rows, {"scenario": scenario, "rtt_ms": rtts, "variants": variants, "seeds": seeds,

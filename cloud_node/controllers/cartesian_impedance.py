@@ -47,6 +47,7 @@ class CartesianImpedance:
         self._err = np.zeros(6)
         self._vel_ref = np.zeros(6)
         self._reg = _LAMBDA2 * np.eye(6)
+        self._eye = np.eye(model.n)
 
     @classmethod
     def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianImpedance":
@@ -65,11 +66,10 @@ class CartesianImpedance:
         vel_ref[:3] = xd_ref
         damp = self.d6 * (vel_ref - twist)
         tau = jac.T @ (self.k6 * err + damp)
-        # null space of the 6-D task: N v = v - J^T (J J^T + λ² I)^-1 J v; N is symmetric PSD, eigenvalues in (0, 1]
-        pinv_t = np.linalg.solve(jac @ jac.T + self._reg, jac)
-        n_dq = dq - jac.T @ (pinv_t @ dq)
-        e_n = self.kn * (self.q_n - q)
-        tau_spring = e_n - jac.T @ (pinv_t @ e_n)
+        # null space of the 6-D task: N = I - J^T (J J^T + λ² I)^-1 J, symmetric PSD, eigenvalues in (0, 1]
+        null = self._eye - jac.T @ np.linalg.solve(jac @ jac.T + self._reg, jac)
+        n_dq = null @ dq
+        tau_spring = null @ (self.kn * (self.q_n - q))
         # tank: refilled by the null-space damper (power dn dq^T N dq >= 0), drained by the spring's power
         refill = self.dn * float(dq @ n_dq)
         drain = float(dq @ tau_spring)
