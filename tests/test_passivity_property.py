@@ -41,7 +41,17 @@ class ScriptedLink:
 scripts = st.lists(st.tuples(st.integers(0, 500), st.sampled_from([0, 1, 1, 1, 2])), min_size=1, max_size=40)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+def _check_invariant(result) -> dict[str, np.ndarray]:
+    a = {k: v[: result.log.steps] for k, v in result.log.arrays.items()}
+    e_obs = a["E1_in"] - a["E1_out"] + a["E1_diss"] + a["E2_in"] - a["E2_out"] + a["E2_diss"]
+    margin = e_obs + a["S1"] + a["S2"]
+    assert np.all(margin >= -PASSIVITY_TOL_J), f"min margin {margin.min():.3g} J at step {margin.argmin()}"
+    assert result.summary["passivity_ok"]
+    assert np.all(np.diff(a["S1"]) >= 0) and np.all(np.diff(a["S2"]) >= 0)
+    return a
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
        seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]),
        drift=st.sampled_from(["velocity", "position"]),
@@ -51,14 +61,19 @@ def test_observed_energy_never_below_the_shortage_bound(up, down, loss_up, loss_
     sc = load_scenario("planar-fig5", variant=variant, overrides=[
         "scenario.duration_s=2.0", f"tdpa.drift={drift}", f"reference.point=[{target[0]}, 0.0, {target[1]}]"])
     result = simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1))
-    a = {k: v[: result.log.steps] for k, v in result.log.arrays.items()}
-    e_obs = a["E1_in"] - a["E1_out"] + a["E1_diss"] + a["E2_in"] - a["E2_out"] + a["E2_diss"]
-    margin = e_obs + a["S1"] + a["S2"]
-    assert np.all(margin >= -PASSIVITY_TOL_J), f"min margin {margin.min():.3g} J at step {margin.argmin()}"
-    assert result.summary["passivity_ok"]
-    assert np.all(np.diff(a["S1"]) >= 0) and np.all(np.diff(a["S2"]) >= 0)
+    a = _check_invariant(result)
     if variant == "baseline":
         assert a["S1"][-1] == 0.0 and a["S2"][-1] == 0.0
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
+       seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]))
+def test_fr3_with_contact_keeps_the_invariant(up, down, loss_up, loss_down, seed, variant) -> None:
+    """The same property on the 7-DoF arm with the impedance controller, torque-rate limits and contact."""
+    sc = load_scenario("fr3-circle", variant=variant,
+                       overrides=["scenario.duration_s=1.5", "scenario.evaluation_start_s=0.5"])
+    _check_invariant(simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1)))
 
 
 def test_without_the_pc_the_same_check_fails() -> None:
