@@ -1,5 +1,8 @@
 """Lockstep speed: real-time factors against a reference workload timed in the same run, and a profile.
 
+Each scenario is timed with the run log (as ``tdpa sim``) and as the bare loop: robot, cloud, channel
+and codec, without the per-step log writes.
+
 The box may be shared and noisy, so every scenario run is bracketed by a fixed numpy/Python reference
 workload; ``step_in_ref_units`` (one lockstep step's time divided by one reference unit's) changes far
 less with the machine's load than the raw real-time factor does.
@@ -66,20 +69,22 @@ def lockstep_bench(*, repeat: int, out: Path) -> str:
     lines = []
     for name in SCENARIOS:
         sc = load_scenario(name)
-        rtf, ratio = [], []
-        for _ in range(repeat):
-            ref = reference_unit_s()
-            s = simulate(sc).summary
-            ref = (ref + reference_unit_s()) / 2
-            rtf.append(s["realtime_factor"])
-            ratio.append(s["wall_s"] / s["steps"] / ref)
-        entry = {"realtime_factor_median": statistics.median(rtf), "realtime_factor_best": max(rtf),
-                 "realtime_factor_all": rtf, "step_in_ref_units_median": statistics.median(ratio),
-                 "step_us_median": 1e6 * sc.scenario.ts_s / statistics.median(rtf)}
-        results["scenarios"][name] = entry
-        lines.append(f"{name:12s} real-time factor median {entry['realtime_factor_median']:.1f}x, best "
-                     f"{entry['realtime_factor_best']:.1f}x ({entry['step_us_median']:.0f} us/step, "
-                     f"{entry['step_in_ref_units_median']:.1f} reference units/step)")
+        for record in (True, False):
+            rtf, ratio = [], []
+            for _ in range(repeat):
+                ref = reference_unit_s()
+                s = simulate(sc, record=record).summary
+                ref = (ref + reference_unit_s()) / 2
+                rtf.append(s["realtime_factor"])
+                ratio.append(s["wall_s"] / s["steps"] / ref)
+            entry = {"realtime_factor_median": statistics.median(rtf), "realtime_factor_best": max(rtf),
+                     "realtime_factor_all": rtf, "step_in_ref_units_median": statistics.median(ratio),
+                     "step_us_median": 1e6 * sc.scenario.ts_s / statistics.median(rtf)}
+            label = "with run log" if record else "bare loop"
+            results["scenarios"][f"{name} ({label})"] = entry
+            lines.append(f"{name:12s} {label:12s} real-time factor median {entry['realtime_factor_median']:.1f}x, "
+                         f"best {entry['realtime_factor_best']:.1f}x ({entry['step_us_median']:.0f} us/step, "
+                         f"{entry['step_in_ref_units_median']:.1f} reference units/step)")
     prof = _profile("fr3-circle")
     results["fr3_profile_share"] = prof
     lines.append("fr3-circle profile (share of profiled time):")

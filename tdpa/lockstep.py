@@ -34,12 +34,14 @@ class SimResult:
 
 
 def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel | None = None,
-             out_dir: Path | None = None,
+             out_dir: Path | None = None, record: bool = True,
              on_step: Callable[[int, RobotCore, CloudCore], None] | None = None) -> SimResult:
     """Run ``scenario`` to its end or to divergence.
 
     up / down: channel models (robot->cloud, cloud->robot); by default the scenario's netem links,
     seeded from ``scenario.seed``. on_step(k, robot, cloud) is called after every step (tests).
+    record=False skips the run log (benchmarks of the bare loop: robot, cloud, channel, codec); the
+    summary's tracking and energy figures are then absent.
     Writes ``log.npz`` and ``summary.json`` to ``out_dir`` when given.
     """
     sc = scenario.scenario
@@ -82,6 +84,9 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         cs = cloud.step(now_ns=now, inbox=up_ch.receive(now))
         for data in cs.outbox:
             down_ch.send(now, data)
+        if not record:
+            plant.apply(rs.tau)
+            continue
         log_x_r[k] = plant.tool  # at q_r,k: sense() ran the kinematics
         plant.apply(rs.tau)
 
@@ -107,18 +112,21 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         if on_step is not None:
             on_step(k, robot, cloud)
     wall = time.perf_counter() - wall0
-    sim_time = log.steps * ts
+    steps_run = k if diverged_reason else (k + 1 if steps else 0)
+    sim_time = steps_run * ts
     rows = {name: arr[: log.steps] for name, arr in a.items()}
+    tracking = tracking_summary(rows, evaluation_start_s=sc.evaluation_start_s,
+                                surface_z=scenario.reference.center[2] if scenario.reference.kind == "circle"
+                                else None) if record else {}
     summary: dict[str, Any] = {
         "scenario": sc.name,
         "variant": scenario.variant,
         "seed": seed,
-        "steps": log.steps,
+        "steps": steps_run,
         "sim_time_s": sim_time,
         "wall_s": wall,
         "realtime_factor": sim_time / wall if wall > 0 else float("inf"),
-        **tracking_summary(rows, evaluation_start_s=sc.evaluation_start_s,
-                           surface_z=scenario.reference.center[2] if scenario.reference.kind == "circle" else None),
+        **tracking,
         "stable": not diverged_reason,
         "diverged": diverged_reason or None,
         "w1_min_J": rp.w_min,

@@ -91,3 +91,12 @@ def test_deterministic_for_a_seed_and_different_across_seeds() -> None:
 
     assert run(1) == run(1)
     assert run(1) != run(2)
+
+
+def test_bare_loop_without_the_run_log_runs_the_same_physics() -> None:
+    sc = load_scenario("planar-fig5", overrides=["scenario.duration_s=0.5"])
+    full, bare = simulate(sc), simulate(sc, record=False)
+    assert bare.summary["steps"] == full.summary["steps"] == 500
+    assert "passivity_ok" not in bare.summary and "final_error_m" not in bare.summary
+    assert bare.summary["packets"] == full.summary["packets"]
+    assert bare.summary["w1_min_J"] == full.summary["w1_min_J"]
