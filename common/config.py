@@ -80,7 +80,10 @@ class RobotSection:
     site: tool site name; q0 [rad]: initial joints (empty = keyframe ``keyframe`` or zeros);
     max_joint_speed_rad_s [rad/s]: a run whose joint speed norm |dq_r| exceeds this is declared diverged;
     rate_limit_nm_s [N·m/s]: torque-rate limit of the commanded torque (0 = none);
-    velocity_limits_rad_s [rad/s]: per joint, counted when exceeded (empty = not checked)."""
+    velocity_limits_rad_s [rad/s]: per joint, counted when exceeded (empty = not checked);
+    safe_damping_nms [N·m·s/rad]: the local joint damping applied before a session and in safe mode
+    (one value broadcasts); safe_after_cycles: cycles without a fresh command before safe mode
+    (libfranka stops after 20)."""
 
     model: str = "planar2dof.xml"
     scene: str = ""
@@ -90,9 +93,15 @@ class RobotSection:
     max_joint_speed_rad_s: float = 20.0
     rate_limit_nm_s: float = 0.0
     velocity_limits_rad_s: tuple[float, ...] = ()
+    safe_damping_nms: tuple[float, ...] = (5.0,)
+    safe_after_cycles: int = 20
 
     def __post_init__(self) -> None:
         _positive(self.max_joint_speed_rad_s, "max_joint_speed_rad_s")
+        for v in self.safe_damping_nms:
+            _positive(v, "safe_damping_nms")
+        if self.safe_after_cycles < 1:
+            raise ConfigError(f"safe_after_cycles = {self.safe_after_cycles} must be >= 1")
         _positive(self.rate_limit_nm_s, "rate_limit_nm_s", allow_zero=True)
         for v in self.velocity_limits_rad_s:
             _positive(v, "velocity_limits_rad_s")

@@ -2,6 +2,16 @@
 
 Per step (DESIGN.md §2, robot side): hold-last command, running-max peer energy, shortage credit
 ``eta*ts*dq^T D dq``, impedance PC ``tau_r = tau_d - alpha*dq_r``, then one state packet.
+
+Session and safety, as a small state machine:
+
+* ``waiting``: no command yet. The robot applies only local joint damping, no cloud torque.
+* ``active``: from the first fresh command on; the TDPA port starts from zero energies then.
+* ``safe``: no fresh command for ``safe_after`` consecutive cycles (libfranka's 20). Local joint
+  damping only, which is passive; the port is not stepped, so no channel energy flows. A fresh
+  command returns the robot to ``active`` in the same session (the energies carry on).
+
+A state packet goes out every cycle in every state, so a cloud can start at any time.
 """
 
 from __future__ import annotations
@@ -12,6 +22,7 @@ import numpy as np
 
 from common.codec import CommandPacket, StatePacket, encode
 from common.config import Scenario
+from common.errors import ConfigError
 from common.passivity_port import SCHEMES, PassivityPort
 from common.receiver import Receiver
 
@@ -26,16 +37,27 @@ class RobotStep(NamedTuple):
 class RobotCore:
     """Robot side of the channel. ``damping``: the robot's viscous D [N·m·s/rad], shape (n,).
 
-    ``eta``: shortage share in [0, 1]; 0 disables the augmentation.
+    ``eta``: shortage share in [0, 1]; 0 disables the augmentation. ``safe_damping`` [N·m·s/rad],
+    shape (n,): the local damping of the ``waiting`` and ``safe`` states; ``safe_after`` [cycles].
+    ``events`` lists every safe-mode entry and exit with its cycle and latency.
     """
 
-    def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort, damping: np.ndarray, eta: float) -> None:
+    def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort, damping: np.ndarray, eta: float,
+                 safe_damping: np.ndarray | float = 5.0, safe_after: int = 20) -> None:
         self.n = n_dof
         self.ts = ts_s
         self.port = port
         self.shortage_weights = eta * ts_s * np.asarray(damping, dtype=float).reshape(n_dof)
+        self.safe_damping = np.broadcast_to(np.asarray(safe_damping, dtype=float), (n_dof,)).copy()
+        self.safe_after = safe_after
         self.rx = Receiver(n_dof, CommandPacket)
         self.tau_d = np.zeros(n_dof)  # last received command [N·m]; zero before the first
+        self.state = "waiting"
+        self.cycle = 0
+        self.session_cycle = -1  # the cycle of the first command
+        self.since_fresh = 0  # cycles since the last fresh command
+        self.fresh_cycles = 0  # cycles of the session that received a fresh command
+        self.events: list[dict] = []
         self.seq = 0
         self.echo_seq = -1
         self.echo_t_ns = -1
@@ -44,19 +66,57 @@ class RobotCore:
     def from_scenario(cls, scenario: Scenario, damping: np.ndarray) -> "RobotCore":
         t = scenario.tdpa
         port = SCHEMES[t.scheme]("impedance", scenario.scenario.ts_s, epsilon=t.epsilon, enabled=t.enabled)
+        r = scenario.robot
+        if len(r.safe_damping_nms) not in (1, len(damping)):
+            raise ConfigError(f"robot.safe_damping_nms needs 1 or {len(damping)} values, got {len(r.safe_damping_nms)}")
         return cls(n_dof=len(damping), ts_s=scenario.scenario.ts_s, port=port, damping=damping,
-                   eta=t.eta if t.shortage else 0.0)
+                   eta=t.eta if t.shortage else 0.0, safe_damping=np.asarray(r.safe_damping_nms),
+                   safe_after=r.safe_after_cycles)
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray) -> RobotStep:
         """One control cycle. q [rad], dq [rad/s], shape (n,); now_ns: this node's clock [ns]."""
         pkt = self.rx.take(inbox)
         port = self.port
         if pkt is not None:
+            if self.state != "active":
+                self._activate()
+            self.since_fresh = 0
+            self.fresh_cycles += 1
             self.tau_d = pkt.tau
             self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
             port.receive_peer_energy(pkt.e_in)
-        port.add_shortage((self.shortage_weights * dq).dot(dq))
-        tau_r = -port.step(dq, -self.tau_d)
+        elif self.state == "active":
+            self.since_fresh += 1
+            if self.since_fresh >= self.safe_after:
+                self.state = "safe"
+                self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.since_fresh})
+        if self.state == "active":
+            port.add_shortage((self.shortage_weights * dq).dot(dq))
+            tau_r = -port.step(dq, -self.tau_d)
+        else:
+            tau_r = -self.safe_damping * dq
         out = encode(StatePacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, port.e_in, dq, q))
         self.seq += 1
+        self.cycle += 1
         return RobotStep(tau_r, [out])
+
+    def _activate(self) -> None:
+        if self.state == "waiting":
+            self.port.reset()  # the session starts with zero energies
+            self.session_cycle = self.cycle
+        else:
+            entered = self.events[-1]["cycle"]
+            self.events.append({"event": "exit", "cycle": self.cycle, "duration_cycles": self.cycle - entered})
+        self.state = "active"
+
+    def safe_mode_summary(self) -> dict:
+        """``safe_mode`` figures of a summary: entries, exits, the largest entry latency [cycles], events."""
+        entries = [e for e in self.events if e["event"] == "enter"]
+        return {"entered": len(entries), "exited": len(self.events) - len(entries),
+                "max_latency_cycles": max((e["latency_cycles"] for e in entries), default=0),
+                "in_safe_mode_at_end": self.state == "safe", "events": self.events}
+
+    def command_success_rate(self) -> float:
+        """Share of the session's cycles that received a fresh command (libfranka's success rate)."""
+        cycles = self.cycle - self.session_cycle if self.session_cycle >= 0 else 0
+        return self.fresh_cycles / cycles if cycles else 0.0

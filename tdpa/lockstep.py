@@ -132,6 +132,8 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         "w1_min_J": rp.w_min,
         "w2_min_J": cp.w_min,
         "pc_active_steps": {"robot": rp.active_steps, "cloud": cp.active_steps},
+        "command_success_rate": robot.command_success_rate(),
+        "safe_mode": robot.safe_mode_summary(),
         "pc_gated_steps": {"robot": rp.gated_steps, "cloud": cp.gated_steps},
         "torque_saturated_steps": plant.saturated_steps,
         "torque_rate_limited_steps": plant.rate_limited_steps,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from cloud_node.core import CloudCore
 from common.codec import CommandPacket, Decoder, StatePacket, encode
@@ -57,3 +58,30 @@ def test_cloud_idles_until_the_first_state_then_starts_at_the_robot_position(pla
     before = cloud.q_c.copy()
     cloud.step(now_ns=2, inbox=[])  # loss: hold-last velocity (zero) keeps q_c
     np.testing.assert_allclose(cloud.q_c, before)
+
+
+def test_session_safe_mode_and_return(planar) -> None:
+    robot = RobotCore.from_scenario(planar, np.array([0.5, 0.5]))
+    dq = np.array([0.2, -0.1])
+    out = robot.step(now_ns=0, inbox=[], q=Z, dq=dq)
+    np.testing.assert_allclose(out.tau, -5.0 * dq)  # waiting: local damping only
+    assert robot.state == "waiting" and robot.port.e_out == 0.0
+    robot.step(now_ns=1, inbox=[_cmd(0, [1.0, 1.0], e_in=0.5)], q=Z, dq=dq)
+    assert robot.state == "active" and robot.session_cycle == 1
+    for k in range(19):  # 19 cycles without a fresh command: still active, hold-last
+        out = robot.step(now_ns=2 + k, inbox=[_cmd(0, [9.0, 9.0])], q=Z, dq=Z)  # a duplicate is not fresh
+        assert robot.state == "active"
+    np.testing.assert_allclose(out.tau, [1.0, 1.0])
+    out = robot.step(now_ns=30, inbox=[], q=Z, dq=dq)  # the 20th: safe mode
+    assert robot.state == "safe"
+    np.testing.assert_allclose(out.tau, -5.0 * dq)
+    e_out = robot.port.e_out
+    robot.step(now_ns=31, inbox=[], q=Z, dq=dq)
+    assert robot.port.e_out == e_out  # the port is not stepped in safe mode
+    robot.step(now_ns=32, inbox=[_cmd(1, [2.0, 2.0], e_in=0.7)], q=Z, dq=Z)
+    assert robot.state == "active" and robot.port.e_peer == 0.7  # same session: energies carry on
+    sm = robot.safe_mode_summary()
+    assert (sm["entered"], sm["exited"], sm["max_latency_cycles"]) == (1, 1, 20)
+    assert sm["events"] == [{"event": "enter", "cycle": 21, "latency_cycles": 20},
+                            {"event": "exit", "cycle": 23, "duration_cycles": 2}]
+    assert robot.command_success_rate() == pytest.approx(2 / 23)  # cycles 1..23 of the session

@@ -1,0 +1,95 @@
+"""The fixed-rate scheduler of the real-time nodes (DESIGN.md §4).
+
+Absolute deadlines (``next += period``, never ``sleep(period)``): it sleeps until ``spin_ns`` before
+the deadline, then spins. Every cycle's period and compute time go into a preallocated ring buffer.
+A cycle that starts more than half a period after its deadline is *missed*; when a cycle overruns by
+whole periods, each skipped slot is missed too and the schedule stays on its grid (no burst to catch
+up). libfranka stops after 20 consecutive missed cycles; the caller treats that as fatal.
+The clock and the sleep are injectable, so tests drive it with a fake clock.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+
+from common.errors import LocalError
+
+
+class FixedRateScheduler:
+    """period_ns [ns]; capacity: cycles kept for the percentiles (counters are exact beyond it)."""
+
+    def __init__(self, period_ns: int = 1_000_000, *, capacity: int = 600_000, spin_ns: int = 200_000,
+                 clock: Callable[[], int] = time.monotonic_ns,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
+        if period_ns <= 0 or capacity <= 0 or not 0 <= spin_ns < period_ns:
+            raise LocalError(f"bad scheduler settings: period_ns={period_ns}, capacity={capacity}, spin_ns={spin_ns}")
+        self.period = period_ns
+        self.spin = spin_ns
+        self.clock = clock
+        self.sleep = sleep
+        self._starts = np.zeros(capacity, dtype=np.int64)
+        self._compute = np.zeros(capacity, dtype=np.int64)
+        self.capacity = capacity
+        self.cycles = 0
+        self.missed = 0
+        self.consecutive_missed = 0
+        self.max_consecutive_missed = 0
+        self.deadline = 0
+        self._start = 0
+
+    def start(self) -> None:
+        """Put the first deadline one period from now."""
+        self.deadline = self.clock() + self.period
+
+    def wait(self) -> int:
+        """Block until this cycle's deadline; return the cycle's start time [ns]."""
+        clock, deadline = self.clock, self.deadline
+        now = clock()
+        if now < deadline:
+            remaining = deadline - now - self.spin
+            if remaining > 0:
+                self.sleep(remaining * 1e-9)
+            while clock() < deadline:
+                pass
+            now = clock()
+            missed_now = 0
+        else:
+            late = now - deadline
+            skipped = late // self.period  # whole slots that passed without a cycle
+            missed_now = skipped + (1 if late - skipped * self.period > self.period // 2 else 0)
+            deadline += skipped * self.period
+        if missed_now:
+            self.missed += missed_now
+            self.consecutive_missed += missed_now
+            self.max_consecutive_missed = max(self.max_consecutive_missed, self.consecutive_missed)
+        else:
+            self.consecutive_missed = 0
+        self.deadline = deadline + self.period
+        self._start = now
+        self._starts[self.cycles % self.capacity] = now
+        return now
+
+    def done(self) -> None:
+        """Mark the end of this cycle's work (its compute time)."""
+        self._compute[self.cycles % self.capacity] = self.clock() - self._start
+        self.cycles += 1
+
+    def stats(self) -> dict:
+        """``loop`` figures of a node summary: period error and compute time [us], misses."""
+        n = min(self.cycles, self.capacity)
+        order = np.arange(self.cycles - n, self.cycles) % self.capacity
+        starts = self._starts[order]
+        err = np.abs(np.diff(starts) - self.period) / 1e3 if n > 1 else np.zeros(1)
+        comp = self._compute[order] / 1e3 if n else np.zeros(1)
+        return {
+            "cycles": self.cycles,
+            "period_error_us": {"p50": float(np.percentile(err, 50)), "p99": float(np.percentile(err, 99)),
+                                "p999": float(np.percentile(err, 99.9)), "max": float(err.max())},
+            "compute_us": {"p50": float(np.percentile(comp, 50)), "p99": float(np.percentile(comp, 99)),
+                           "max": float(comp.max())},
+            "missed_deadlines": self.missed,
+            "max_consecutive_missed": self.max_consecutive_missed,
+        }
