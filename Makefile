@@ -17,7 +17,7 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 install: $(VENV)/.installed
 
 run: install
-	$(BIN)/tdpa sim planar-fig5 --variant baseline,modified --out runs/planar-fig5
+	$(BIN)/tdpa run fr3-circle --duration 20 --netem "delay 40ms 2ms loss 3%"
 
 test: install
 	$(BIN)/python -m pytest -m "not slow"

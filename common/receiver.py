@@ -36,6 +36,7 @@ class Receiver:
         self.decoder = Decoder(n_dof)
         self.expect = expect
         self.newest_seq = -1
+        self.first_seq = -1  # the first fresh seq: a peer that started earlier lost nothing before it
         self.counters = RxCounters()
         self.last_error = ""
 
@@ -55,6 +56,8 @@ class Receiver:
                 self.last_error = f"expected {self.expect.__name__}, got {type(pkt).__name__}"
                 continue
             if pkt.seq > self.newest_seq:
+                if self.first_seq < 0:
+                    self.first_seq = pkt.seq
                 self.newest_seq = pkt.seq
                 c.fresh += 1
                 best = pkt
@@ -63,3 +66,10 @@ class Receiver:
             else:
                 c.stale += 1
         return best
+
+    @property
+    def lost_estimate(self) -> int:
+        """Sequence numbers between the first and the newest seen that never arrived."""
+        if self.first_seq < 0:
+            return 0
+        return max(0, self.newest_seq - self.first_seq + 1 - self.counters.fresh - self.counters.stale)

@@ -13,6 +13,7 @@ import numpy as np
 # field -> per-step shape ("n" = joints). Units in the comments.
 FIELDS: dict[str, tuple[int | str, ...]] = {
     "t": (),  # [s] simulation / node time
+    "t_clock": (),  # [s] the host's monotonic clock (real runs; = t in lockstep), to merge node logs
     "q_r": ("n",), "dq_r": ("n",),  # robot [rad], [rad/s]
     "q_c": ("n",), "dq_c": ("n",),  # cloud virtual robot [rad], [rad/s]
     "q_rd": ("n",),  # robot position as last received by the cloud [rad]

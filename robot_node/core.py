@@ -61,6 +61,7 @@ class RobotCore:
         self.seq = 0
         self.echo_seq = -1
         self.echo_t_ns = -1
+        self.rtt_ns = -1  # round trip of the newest fresh packet, from its echo of our time [ns]; -1 if none
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, damping: np.ndarray) -> "RobotCore":
@@ -84,6 +85,7 @@ class RobotCore:
             self.fresh_cycles += 1
             self.tau_d = pkt.tau
             self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
+            self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
             port.receive_peer_energy(pkt.e_in)
         elif self.state == "active":
             self.since_fresh += 1

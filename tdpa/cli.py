@@ -166,3 +166,138 @@ def bench(repeat: int, out: Path) -> None:
     from tdpa.bench import lockstep_bench
 
     click.echo(lockstep_bench(repeat=repeat, out=out))
+
+
+def _node_scenario(scenario: str, overrides: tuple[str, ...], duration: float | None):
+    sets = list(overrides) + ([f"scenario.duration_s={duration!r}"] if duration else [])
+    return load_scenario(scenario, overrides=sets)
+
+
+_NODE_EPILOG = """\b
+Examples (one machine; on two, use the hosts' addresses):
+  tdpa robot fr3-circle --bind 127.0.0.1:47000 --peer 127.0.0.1:47001 --duration 20 --out runs/r
+  tdpa cloud fr3-circle --bind 127.0.0.1:47001 --peer 127.0.0.1:47000 --duration 20 --out runs/c"""
+
+
+def _node_options(f):
+    for opt in reversed([
+        click.argument("scenario"),
+        click.option("--bind", required=True, metavar="HOST:PORT", help="Local UDP address."),
+        click.option("--peer", required=True, metavar="HOST:PORT", help="The other node's (or the shim's) address."),
+        click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
+                     help="Seconds to run (default: until SIGINT/SIGTERM; the log keeps the last 600 s)."),
+        click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key."),
+        click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+                     help="Folder for log.npz and summary.json."),
+    ]):
+        f = opt(f)
+    return f
+
+
+@main.command(epilog=_NODE_EPILOG)
+@_node_options
+def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path) -> None:
+    """Run the robot node: the MuJoCo plant and the robot core behind a UDP socket at 1 kHz."""
+    from common.shutdown import StopFlag
+    from common.udp_endpoint import parse_address
+    from robot_node.runner import run_robot
+
+    sc = _node_scenario(scenario, overrides, duration)
+    stop = StopFlag().install()
+    s = run_robot(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
+                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason)
+    click.echo(f"robot: {s['cycles']} cycles, ended by {s['ended']}, success rate "
+               f"{s['command_success_rate']['overall']:.3f} -> {out / 'summary.json'}")
+
+
+@main.command(epilog=_NODE_EPILOG)
+@_node_options
+def cloud(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path) -> None:
+    """Run the cloud node: the cloud core and its controller behind a UDP socket at 1 kHz."""
+    from cloud_node.runner import run_cloud
+    from common.shutdown import StopFlag
+    from common.udp_endpoint import parse_address
+
+    sc = _node_scenario(scenario, overrides, duration)
+    stop = StopFlag().install()
+    s = run_cloud(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
+                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason)
+    click.echo(f"cloud: {s['cycles']} cycles, ended by {s['ended']} -> {out / 'summary.json'}")
+
+
+@main.command(epilog="""\b
+Example (the shim between a robot on :47000 and a cloud on :47001):
+  tdpa netem --robot-listen 127.0.0.1:47002 --to-cloud 127.0.0.1:47001 \\
+             --cloud-listen 127.0.0.1:47003 --to-robot 127.0.0.1:47000 \\
+             --up "delay 40ms 2ms loss 3%" --down "delay 40ms 2ms loss 3%" --duration 20 --out runs/n""")
+@click.option("--robot-listen", required=True, metavar="HOST:PORT", help="Where the robot sends to.")
+@click.option("--to-cloud", required=True, metavar="HOST:PORT", help="The cloud's address.")
+@click.option("--cloud-listen", required=True, metavar="HOST:PORT", help="Where the cloud sends to.")
+@click.option("--to-robot", required=True, metavar="HOST:PORT", help="The robot's address.")
+@click.option("--up", default="", metavar="SPEC", help='robot->cloud impairment in tc-netem words, e.g. "delay 40ms 2ms loss 3%".')
+@click.option("--down", default="", metavar="SPEC", help="cloud->robot impairment.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None, help="Seconds (default: until stopped).")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up: str, down: str, seed: int,
+          duration: float | None, out: Path) -> None:
+    """Run the userspace netem shim: a UDP proxy that delays, jitters and drops each direction."""
+    import time as _time
+
+    from common.shutdown import StopFlag
+    from common.summary import write_summary
+    from common.udp_endpoint import parse_address
+    from netem.link import Link
+    from netem.proxy import UdpShim
+    from netem.spec import parse_spec
+
+    up_cfg, down_cfg = parse_spec(up), parse_spec(down)
+    shim = UdpShim(robot_listen=parse_address(robot_listen, "--robot-listen"),
+                   cloud_listen=parse_address(cloud_listen, "--cloud-listen"),
+                   to_cloud=parse_address(to_cloud, "--to-cloud"), to_robot=parse_address(to_robot, "--to-robot"),
+                   up=Link.from_config(up_cfg, f"{seed}/up"), down=Link.from_config(down_cfg, f"{seed}/down"))
+    stop = StopFlag().install()
+    until = _time.monotonic_ns() + int(duration * 1e9) if duration else None
+    try:
+        shim.run(until_ns=until, stop=stop)
+    finally:
+        shim.close()
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"node": "netem", "up_spec": up, "down_spec": down, "seed": seed,
+               "ended": f"signal {stop.reason}" if stop() else "duration", **shim.summary()}
+    write_summary(out / "summary.json", summary)
+    click.echo(f"netem: up {summary['up']['in']} in / {summary['up']['out']} out, down {summary['down']['in']} in / "
+               f"{summary['down']['out']} out -> {out / 'summary.json'}")
+
+
+@main.command(epilog="""\b
+Examples:
+  tdpa run fr3-circle --duration 20 --netem "delay 40ms 2ms loss 3%"
+  tdpa run planar-fig5 --duration 5 --base-port 48000 --out runs/planar-real""")
+@click.argument("scenario")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=20.0, show_default=True)
+@click.option("--netem", "netem_spec", default=None, metavar="SPEC",
+              help='Put the shim in between, the same tc-netem words in each direction, e.g. "delay 40ms 2ms loss 3%".')
+@click.option("--base-port", type=click.IntRange(1, 65532), default=47000, show_default=True,
+              help="robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key in every node.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Output folder (default runs/SCENARIO-real); robot/, cloud/, netem/ below it.")
+def run(scenario: str, duration: float, netem_spec: str | None, base_port: int, overrides: tuple[str, ...],
+        out: Path | None) -> None:
+    """Launch the robot node, the cloud node and optionally the netem shim as OS processes on loopback.
+
+    Waits for them, merges their logs and prints one report; Ctrl-C or SIGTERM stops all of them
+    cleanly, and each still writes its log and summary.
+    """
+    from netem.spec import parse_spec
+    from tdpa.launcher import launch
+    from tdpa.report import run_report
+
+    sets = [*overrides, f"scenario.duration_s={duration!r}"]
+    sc = load_scenario(scenario, overrides=sets)  # fail here, not in three children
+    if netem_spec:
+        parse_spec(netem_spec)
+    out = out or Path("runs") / f"{sc.scenario.name}-real"
+    summary = launch(sc, scenario, list(overrides), base=base_port, duration=duration, out=out, netem=netem_spec)
+    click.echo(run_report(out, summary))

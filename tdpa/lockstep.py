@@ -104,7 +104,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         else:
             log_x_ref[k] = x_ref0
         d = cloud.q_c - cloud.q_rd
-        scalars[k] = (k * ts, rp.coef, cp.coef,  # order of common.runlog.SCALARS
+        scalars[k] = (k * ts, k * ts, rp.coef, cp.coef,  # order of common.runlog.SCALARS
                       rp.e_in, rp.e_out, rp.e_diss, rp.shortage, rp.w,
                       cp.e_in, cp.e_out, cp.e_diss, cp.shortage, cp.w,
                       rp.energy + cp.energy, math.sqrt(d.dot(d)), plant.contact_force())

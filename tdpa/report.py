@@ -64,3 +64,48 @@ def sweep_table(rows: list[dict[str, Any]]) -> str:
         body.append(cells)
     widths = [max(len(r[i]) for r in [head, *body]) for i in range(len(head))]
     return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in [head, *body])
+
+
+def run_report(out, run: dict[str, Any]) -> str:
+    """The report of a ``tdpa run``: the run's merged figures and each node's loop and link."""
+    import json
+
+    nodes = {n: json.loads((out / n / "summary.json").read_text()) for n in ("robot", "cloud", "netem")
+             if (out / n / "summary.json").is_file()}
+    lines = [f"{run['scenario']} [{run['variant']}] real run, {run['duration_s']:g} s, netem: {run['netem'] or 'none'}"
+             + (f", interrupted by {run['interrupted']}" if run["interrupted"] else "")]
+    if run.get("merged"):
+        lines.append(f"  tracking: final error {run['final_error_m'] * 1e3:.2f} mm, rms {run['rms_error_m'] * 1e3:.1f} mm, "
+                     f"mse {run['mse_m2']:.3g} m2 (window t >= {run['evaluation_start_s']:g} s); "
+                     f"passivity {'ok' if run['passivity_ok'] else 'VIOLATED'} (min margin {run['passivity_margin_min_J']:.3g} J)")
+    else:
+        lines.append(f"  tracking: not available ({run.get('reason')})")
+    for name in ("robot", "cloud"):
+        s = nodes.get(name)
+        if not s:
+            continue
+        lp, pk = s["loop"], s["packets"]
+        extra = ""
+        if name == "robot":
+            sm, cs = s["safe_mode"], s["command_success_rate"]
+            extra = (f"; success {cs['overall']:.4f} (worst 100: {cs['worst_window']:.2f}); safe mode "
+                     f"{sm['entered']}x (max latency {sm['max_latency_cycles']} cycles); "
+                     f"{'stable' if s['stable'] else 'UNSTABLE: ' + str(s['diverged'])}")
+        rtt = s["rtt_ms"]
+        lines.append(f"  {name}: {lp['cycles']} cycles, period error p50/p99/p99.9/max "
+                     f"{lp['period_error_us']['p50']:.0f}/{lp['period_error_us']['p99']:.0f}/"
+                     f"{lp['period_error_us']['p999']:.0f}/{lp['period_error_us']['max']:.0f} us, compute p99 "
+                     f"{lp['compute_us']['p99']:.0f} us, missed {lp['missed_deadlines']} (max run "
+                     f"{lp['max_consecutive_missed']}); sent {pk['sent']}, received {pk['received']}, lost ~{pk['lost_est']}, "
+                     f"stale {pk['stale']}, malformed {pk['malformed']}; rtt p50 "
+                     f"{rtt['p50'] if rtt['p50'] is None else round(rtt['p50'], 2)} ms; "
+                     f"passivity {'ok' if s['passivity_ok'] else 'VIOLATED'}{extra}")
+    if "netem" in nodes:
+        n = nodes["netem"]
+        for d in ("up", "down"):
+            x = n[d]
+            lines.append(f"  netem {d}: {x['in']} in, {x['out']} out, {x['dropped']} dropped; delay p50/p99/max "
+                         f"{x['delay_ms']['p50']:.2f}/{x['delay_ms']['p99']:.2f}/{x['delay_ms']['max']:.2f} ms; "
+                         f"release lateness p99 {x['release_lateness_us']['p99']:.0f} us")
+    lines.append(f"  -> {out / 'summary.json'}")
+    return "\n".join(lines)

@@ -85,3 +85,17 @@ def test_session_safe_mode_and_return(planar) -> None:
     assert sm["events"] == [{"event": "enter", "cycle": 21, "latency_cycles": 20},
                             {"event": "exit", "cycle": 23, "duration_cycles": 2}]
     assert robot.command_success_rate() == pytest.approx(2 / 23)  # cycles 1..23 of the session
+
+
+def test_cloud_idles_when_the_robot_is_lost_and_resumes(planar) -> None:
+    cloud = CloudCore.from_scenario(planar)
+    assert cloud.step(now_ns=0, inbox=[_state(0, [0.6, -1.2], [0.1, 0.0])]).outbox
+    q_c = cloud.q_c.copy()
+    outs = [cloud.step(now_ns=k, inbox=[]).outbox for k in range(1, 21)]
+    assert all(outs[:19]) and outs[19] == [] and cloud.idle  # the 20th silent cycle: idle
+    frozen = cloud.q_c.copy()
+    cloud.step(now_ns=30, inbox=[])
+    np.testing.assert_array_equal(cloud.q_c, frozen)  # no integration of a held velocity while idle
+    assert not np.allclose(frozen, q_c)  # (it did integrate before)
+    assert cloud.step(now_ns=31, inbox=[_state(1, [0.6, -1.2], Z)]).outbox and not cloud.idle
+    assert [e["event"] for e in cloud.events] == ["robot lost", "robot back"]

@@ -1,0 +1,33 @@
+"""Figures shared by the robot's and the cloud's summaries: packets, round trips, success windows."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common.receiver import Receiver
+from common.udp_endpoint import UdpEndpoint
+
+
+def packets(endpoint: UdpEndpoint, rx: Receiver) -> dict:
+    c = rx.counters
+    return {"sent": endpoint.sent, "send_errors": endpoint.send_errors, "received": c.received,
+            "fresh": c.fresh, "lost_est": rx.lost_estimate, "stale": c.stale, "duplicate": c.duplicate,
+            "malformed": c.malformed, "last_malformed_reason": rx.last_error or None}
+
+
+def rtt_ms(samples_ns: np.ndarray) -> dict:
+    """p50/p99 of the round trips [ms] measured from the echo fields (our own clock only)."""
+    if samples_ns.size == 0:
+        return {"p50": None, "p99": None, "samples": 0}
+    ms = samples_ns / 1e6
+    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)), "samples": int(ms.size)}
+
+
+def success_rate(fresh: np.ndarray, window: int = 100) -> dict:
+    """libfranka's ``control_command_success_rate``: the share of cycles with a fresh command,
+    overall and in the worst ``window``-cycle window. ``fresh``: one bool per cycle of the session."""
+    if fresh.size == 0:
+        return {"overall": 0.0, "worst_window": 0.0, "window_cycles": window}
+    f = fresh.astype(float)
+    worst = float(np.convolve(f, np.ones(window), "valid").min() / window) if f.size >= window else float(f.mean())
+    return {"overall": float(f.mean()), "worst_window": worst, "window_cycles": window}

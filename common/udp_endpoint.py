@@ -1,0 +1,62 @@
+"""A non-blocking UDP socket with a fixed peer: the transport shell around a core.
+
+Receiving drains whatever is queued; sending never raises (a peer that is not up yet makes the
+kernel report ICMP errors, which count as send errors, as losses on a real network would).
+"""
+
+from __future__ import annotations
+
+import socket
+
+from common.errors import ConfigError
+
+MAX_DATAGRAM = 65535
+
+
+def parse_address(text: str, what: str) -> tuple[str, int]:
+    """``HOST:PORT`` -> (host, port), with an error naming the option."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ConfigError(f"{what} '{text}' is not HOST:PORT with a port in 1..65535, e.g. 127.0.0.1:47000")
+    return host, int(port)
+
+
+class UdpEndpoint:
+    """Bound to ``bind``, sending to ``peer``; counts sent, send errors and received datagrams."""
+
+    def __init__(self, bind: tuple[str, int], peer: tuple[str, int]) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(bind)
+        except OSError as exc:
+            self.sock.close()
+            raise ConfigError(f"cannot bind {bind[0]}:{bind[1]}: {exc.strerror}") from None
+        self.sock.setblocking(False)
+        self.peer = peer
+        self.sent = 0
+        self.send_errors = 0
+        self.received = 0
+
+    def receive_all(self, limit: int = 256) -> list[bytes]:
+        """Every datagram queued now (at most ``limit``, so a flood cannot stall a cycle)."""
+        out = []
+        recv = self.sock.recv
+        for _ in range(limit):
+            try:
+                out.append(recv(MAX_DATAGRAM))
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # an ICMP error from an earlier send, reported here: not data
+                continue
+        self.received += len(out)
+        return out
+
+    def send(self, data: bytes) -> None:
+        try:
+            self.sock.sendto(data, self.peer)
+            self.sent += 1
+        except OSError:
+            self.send_errors += 1
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,124 @@
+"""The netem shim: a UDP proxy between robot and cloud that impairs each direction with a Link model.
+
+Packets arriving on the robot-facing socket go, impaired by the ``up`` link, to the cloud from the
+cloud-facing socket; packets arriving on the cloud-facing socket go, impaired by ``down``, to the robot
+from the robot-facing socket. Releases are timed by sleeping in ``select`` until shortly before the
+earliest one and spinning the rest (libuv's 1 ms timers are too coarse). Sans-IO parts: the Link
+models; this file is the thin real-time shell around them.
+"""
+
+from __future__ import annotations
+
+import heapq
+import selectors
+import socket
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from netem.link import Link
+
+SPIN_NS = 150_000  # spin this long before a release instead of trusting select's timeout
+MAX_DATAGRAM = 65535
+
+
+@dataclass
+class DirectionStats:
+    received: int = 0
+    sent: int = 0
+    dropped: int = 0
+    send_errors: int = 0
+    delays_us: list[int] = field(default_factory=list)  # realized: release - arrival [us]
+    lateness_us: list[int] = field(default_factory=list)  # release - scheduled release [us]
+
+    def summary(self) -> dict:
+        d = np.asarray(self.delays_us or [0])
+        late = np.asarray(self.lateness_us or [0])
+        return {"in": self.received, "out": self.sent, "dropped": self.dropped, "send_errors": self.send_errors,
+                "delay_ms": {"p50": float(np.percentile(d, 50)) / 1e3, "p99": float(np.percentile(d, 99)) / 1e3,
+                             "max": float(d.max()) / 1e3},
+                "release_lateness_us": {"p50": float(np.percentile(late, 50)),
+                                        "p99": float(np.percentile(late, 99)), "max": float(late.max())}}
+
+
+class UdpShim:
+    """robot_listen/cloud_listen: (host, port) to bind; to_cloud/to_robot: where to forward."""
+
+    def __init__(self, *, robot_listen: tuple[str, int], cloud_listen: tuple[str, int],
+                 to_cloud: tuple[str, int], to_robot: tuple[str, int], up: Link, down: Link) -> None:
+        self.robot_sock = self._bind(robot_listen)
+        self.cloud_sock = self._bind(cloud_listen)
+        self.to_cloud, self.to_robot = to_cloud, to_robot
+        self.up, self.down = up, down
+        self.stats = {"up": DirectionStats(), "down": DirectionStats()}
+        self._heap: list[tuple[int, int, str, int, bytes]] = []  # (release, order, direction, arrival, data)
+        self._order = 0
+        self.selector = selectors.DefaultSelector()
+        self.selector.register(self.robot_sock, selectors.EVENT_READ, "up")
+        self.selector.register(self.cloud_sock, selectors.EVENT_READ, "down")
+
+    @staticmethod
+    def _bind(addr: tuple[str, int]) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(addr)
+        sock.setblocking(False)
+        return sock
+
+    def _drain(self, direction: str, now: int) -> None:
+        sock = self.robot_sock if direction == "up" else self.cloud_sock
+        link = self.up if direction == "up" else self.down
+        st = self.stats[direction]
+        while True:
+            try:
+                data = sock.recv(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. ICMP port unreachable reported on this socket: not data
+                continue
+            st.received += 1
+            releases = link.transmit(now, len(data))
+            if not releases:
+                st.dropped += 1
+            for t in releases:
+                heapq.heappush(self._heap, (t, self._order, direction, now, data))
+                self._order += 1
+
+    def _release_due(self, now: int) -> None:
+        heap = self._heap
+        while heap and heap[0][0] <= now:
+            release, _, direction, arrival, data = heapq.heappop(heap)
+            st = self.stats[direction]
+            sock, dest = (self.cloud_sock, self.to_cloud) if direction == "up" else (self.robot_sock, self.to_robot)
+            try:
+                sock.sendto(data, dest)
+                st.sent += 1
+            except OSError:  # the peer is not up (yet): a loss, as on a real network
+                st.send_errors += 1
+            t = time.monotonic_ns()
+            st.delays_us.append((t - arrival) // 1000)
+            st.lateness_us.append((t - release) // 1000)
+
+    def run(self, *, until_ns: int | None, stop: Callable[[], bool]) -> None:
+        """Forward until ``until_ns`` (monotonic) or until ``stop()`` returns true."""
+        clock = time.monotonic_ns
+        while not stop() and (until_ns is None or clock() < until_ns):
+            now = clock()
+            wait_ns = (self._heap[0][0] - now) if self._heap else 10_000_000
+            if wait_ns > SPIN_NS:
+                for key, _ in self.selector.select(timeout=min(wait_ns - SPIN_NS, 10_000_000) / 1e9):
+                    self._drain(key.data, clock())
+            else:
+                self._drain("up", now)
+                self._drain("down", now)
+            self._release_due(clock())
+
+    def close(self) -> None:
+        self.selector.close()
+        self.robot_sock.close()
+        self.cloud_sock.close()
+
+    def summary(self) -> dict:
+        return {"up": self.stats["up"].summary(), "down": self.stats["down"].summary(),
+                "in_flight": len(self._heap)}

@@ -1,0 +1,120 @@
+"""The robot node: the robot core and the MuJoCo plant behind a UDP socket, at 1 kHz on the wall clock.
+
+A thin shell: the fixed-rate scheduler wakes it, it drains the socket, steps the plant and the core,
+sends the state packet, and records the cycle. SIGINT/SIGTERM end the loop; the log and the summary
+are always written. The robot's safety does not depend on the cloud: before a session and in safe mode
+it applies local joint damping; a joint speed above ``robot.max_joint_speed_rad_s`` ends control for
+the rest of the run (local damping, ``stable: false``).
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from common.config import Scenario
+from common.node_report import packets, rtt_ms, success_rate
+from common.runlog import RunLog
+from common.scheduler import FixedRateScheduler
+from common.summary import PASSIVITY_TOL_J, write_summary
+from common.udp_endpoint import UdpEndpoint
+from robot_node.core import RobotCore
+from robot_node.plant import MujocoPlant
+
+DEFAULT_CAPACITY_S = 600.0  # cycles kept in the log when no duration is given
+
+
+def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,
+              out: Path, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "") -> dict:
+    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``."""
+    plant = MujocoPlant.from_scenario(scenario)
+    core = RobotCore.from_scenario(scenario, plant.damping)
+    ts_ns = int(round(scenario.scenario.ts_s * 1e9))
+    steps = int(round(duration_s / scenario.scenario.ts_s)) if duration_s else None
+    capacity = steps or int(DEFAULT_CAPACITY_S / scenario.scenario.ts_s)
+    log = RunLog(capacity, plant.n)
+    a = log.arrays
+    fresh = np.zeros(capacity, dtype=bool)
+    rtts = np.zeros(capacity, dtype=np.int64)
+    n_rtt = 0
+    endpoint = UdpEndpoint(bind, peer)
+    sched = FixedRateScheduler(ts_ns, capacity=capacity)
+    speed_limit = scenario.robot.max_joint_speed_rad_s
+    diverged = ""
+    end_reason = "duration"
+    port = core.port
+    gc.collect()
+    gc.freeze()  # start-up objects never move again: young collections stay short
+    sched.start()
+    t0 = None
+    k = 0
+    try:
+        while steps is None or k < steps:
+            now = sched.wait()
+            if stop():
+                end_reason = f"signal {stop_reason()}".strip()
+                break
+            if t0 is None:
+                t0 = now
+            inbox = endpoint.receive_all()
+            plant.sense()
+            q, dq = plant.q, plant.dq
+            fresh_before = core.rx.counters.fresh
+            step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq)
+            for data in step.outbox:
+                endpoint.send(data)
+            speed = math.sqrt(dq.dot(dq))
+            if not diverged and not speed <= speed_limit:
+                diverged = f"joint speed |dq_r| = {speed:.3g} rad/s > {speed_limit:g} at {(now - t0) * 1e-9:.3f} s"
+            tau = -core.safe_damping * dq if diverged else step.tau
+            if k < capacity:
+                a["x_r"][k] = plant.tool
+            plant.apply(tau)
+            if k < capacity:
+                got = core.rx.counters.fresh > fresh_before
+                fresh[k] = got
+                if got and core.rtt_ns >= 0:
+                    rtts[n_rtt] = core.rtt_ns
+                    n_rtt += 1
+                a["q_r"][k], a["dq_r"][k], a["tau_d"][k], a["tau_r"][k] = q, dq, core.tau_d, tau
+                log.scalars[k, :8] = ((now - t0) * 1e-9, now * 1e-9, port.coef, math.nan,
+                                      port.e_in, port.e_out, port.e_diss, port.shortage)
+                a["W1"][k] = port.w
+                a["f_contact"][k] = plant.contact_force()
+                log.steps = k + 1
+            sched.done()
+            k += 1
+    finally:
+        endpoint.close()
+    session = core.session_cycle
+    summary = {
+        "node": "robot",
+        "scenario": scenario.scenario.name,
+        "variant": scenario.variant,
+        "ended": end_reason,
+        "cycles": k,
+        "loop": sched.stats(),
+        "packets": packets(endpoint, core.rx),
+        "rtt_ms": rtt_ms(rtts[:n_rtt]),
+        "session": {"established": session >= 0, "start_cycle": session if session >= 0 else None},
+        "command_success_rate": success_rate(fresh[max(session, 0):min(k, capacity)] if session >= 0
+                                             else np.zeros(0, dtype=bool)),
+        "safe_mode": core.safe_mode_summary(),
+        "stable": not diverged,
+        "diverged": diverged or None,
+        "passivity_ok": port.w_min >= -PASSIVITY_TOL_J,  # W1 >= 0 at every step: this port's share
+        "w1_min_J": port.w_min,
+        "alpha_max": port.coef_max,
+        "pc_active_steps": port.active_steps,
+        "torque_saturated_steps": plant.saturated_steps,
+        "torque_rate_limited_steps": plant.rate_limited_steps,
+        "velocity_limited_steps": plant.velocity_limited_steps,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    log.save(out / "log.npz")
+    write_summary(out / "summary.json", summary)
+    return summary

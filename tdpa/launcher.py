@@ -1,0 +1,93 @@
+"""``tdpa run``: robot, cloud and (optionally) the netem shim as separate OS processes on loopback.
+
+Ports from ``base``: robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing). Without a
+shim the nodes talk directly. SIGINT or SIGTERM to the launcher is passed on as SIGTERM; every child
+finishes its log and summary. Afterwards the launcher merges the two logs (same host clock) into the
+run's tracking and passivity figures, on the lockstep definitions.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from common.config import Scenario
+from common.errors import LocalError
+from common.summary import write_summary
+from tdpa.merge import merged_figures
+
+HOST = "127.0.0.1"
+
+
+def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
+                  netem: str | None) -> dict[str, list[str]]:
+    """The command line of each child process."""
+    me = [sys.executable, "-m", "tdpa"]
+    sets = [x for o in overrides for x in ("--set", o)]
+    robot_peer = base + 2 if netem else base + 1
+    cloud_peer = base + 3 if netem else base
+    cmds = {
+        "robot": [*me, "robot", scenario_arg, "--bind", f"{HOST}:{base}", "--peer", f"{HOST}:{robot_peer}",
+                  "--duration", str(duration), "--out", str(out / "robot"), *sets],
+        # the cloud and the shim outlast the robot a little, so that its session ends by its own clock,
+        # not by a cloud that started (and so stops) a few cycles earlier
+        "cloud": [*me, "cloud", scenario_arg, "--bind", f"{HOST}:{base + 1}", "--peer", f"{HOST}:{cloud_peer}",
+                  "--duration", str(duration + 0.5), "--out", str(out / "cloud"), *sets],
+    }
+    if netem:
+        cmds["netem"] = [*me, "netem", "--robot-listen", f"{HOST}:{base + 2}", "--to-cloud", f"{HOST}:{base + 1}",
+                         "--cloud-listen", f"{HOST}:{base + 3}", "--to-robot", f"{HOST}:{base}",
+                         "--up", netem, "--down", netem, "--duration", str(duration + 1.0),
+                         "--out", str(out / "netem")]
+    return cmds
+
+
+def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
+           netem: str | None) -> dict[str, Any]:
+    """Start the children, wait for them, forward signals, merge the logs; return the run summary."""
+    out.mkdir(parents=True, exist_ok=True)
+    cmds = node_commands(scenario_arg, overrides, base=base, duration=duration, out=out, netem=netem)
+    procs: dict[str, subprocess.Popen] = {}
+    interrupted = []
+
+    def forward(signum: int, frame) -> None:
+        interrupted.append(signal.Signals(signum).name)
+        for p in procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+
+    old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        # the shim first, so that no early packet meets a closed port; then cloud and robot
+        for name in ("netem", "cloud", "robot"):
+            if name in cmds:
+                with (out / f"{name}.stderr").open("wb") as err:
+                    procs[name] = subprocess.Popen(cmds[name], stdout=subprocess.DEVNULL, stderr=err,
+                                                   start_new_session=True)
+        deadline = time.monotonic() + duration + 60.0  # start-up (model loading) plus a margin
+        for name, p in procs.items():
+            try:
+                p.wait(timeout=max(1.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    codes = {name: p.returncode for name, p in procs.items()}
+    if any(not (out / name / "summary.json").is_file() for name in procs):
+        errors = {n: (out / f"{n}.stderr").read_text(errors="replace")[-2000:] for n in procs}
+        raise LocalError(f"a node wrote no summary (exit codes {codes}); stderr tails: {errors}")
+    ref = scenario.reference
+    run = {
+        "scenario": scenario.scenario.name, "variant": scenario.variant, "netem": netem, "base_port": base,
+        "duration_s": duration, "exit_codes": codes, "interrupted": interrupted[0] if interrupted else None,
+        **merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
+                         surface_z=ref.center[2] if ref.kind == "circle" else None),
+    }
+    write_summary(out / "summary.json", run)
+    return run
