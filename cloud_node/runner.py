@@ -1,13 +1,23 @@
 """The cloud node: the cloud core behind a UDP socket, at 1 kHz on the wall clock.
 
 The same thin shell as the robot's: scheduler, drain, step, send, record. Before the first state
-packet the cloud idles (sends nothing); cycles without a fresh state are counted as idle.
+packet the cloud waits (sends nothing); the duration and the log count from the session's start, and
+a cloud that sees no robot for the whole duration gives up. Session cycles without a fresh state are
+counted as idle.
+
+Phase lock: the cloud's 1 kHz grid is its own, but it slides (by at most 20 us a cycle) so that it
+wakes ``LEAD_NS`` after the robot's state packets arrive. Its commands then reach the robot in the
+middle of the robot's period, far from the instant at which the robot drains its socket; with two
+free-running grids, a phase near that instant would cost fresh commands to jitter. The arrival time
+comes from sleeping in ``select`` on the socket until the cycle's spin phase.
 """
 
 from __future__ import annotations
 
 import gc
 import math
+import selectors
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -17,16 +27,39 @@ from cloud_node.core import CloudCore
 from common.config import Scenario
 from common.node_report import packets, rtt_ms
 from common.runlog import RunLog
+from common.realtime import try_realtime
 from common.scheduler import FixedRateScheduler
 from common.summary import PASSIVITY_TOL_J, write_summary
 from common.udp_endpoint import UdpEndpoint
 
 DEFAULT_CAPACITY_S = 600.0
+LEAD_NS = 300_000  # wake this long after a state packet arrives
+PLL_GAIN = 0.05
+
+
+class _ArrivalSleep:
+    """A scheduler sleep that notes when the socket first becomes readable in a cycle."""
+
+    def __init__(self, sock) -> None:
+        self.selector = selectors.DefaultSelector()
+        self.selector.register(sock, selectors.EVENT_READ)
+        self.arrival = -1
+
+    def __call__(self, seconds: float) -> None:
+        if self.arrival < 0:
+            if self.selector.select(seconds):
+                self.arrival = time.monotonic_ns()
+        else:
+            time.sleep(seconds)
 
 
 def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,
-              out: Path, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "") -> dict:
-    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``."""
+              out: Path, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "",
+              rt_priority: int | None = 50, cpu: int | None = None) -> dict:
+    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``.
+
+    rt_priority: SCHED_FIFO priority to ask for (None: stay SCHED_OTHER); cpu: pin to this CPU.
+    """
     core = CloudCore.from_scenario(scenario)
     ts_ns = int(round(scenario.scenario.ts_s * 1e9))
     steps = int(round(duration_s / scenario.scenario.ts_s)) if duration_s else None
@@ -36,45 +69,59 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     rtts = np.zeros(capacity, dtype=np.int64)
     n_rtt = idle = 0
     endpoint = UdpEndpoint(bind, peer)
-    sched = FixedRateScheduler(ts_ns, capacity=capacity)
+    arrivals = _ArrivalSleep(endpoint.sock)
+    sched = FixedRateScheduler(ts_ns, capacity=capacity, sleep=arrivals)
     port = core.port
     end_reason = "duration"
+    realtime = try_realtime(rt_priority, cpu)
     gc.collect()
     gc.freeze()
     sched.start()
     t0 = None
-    k = 0
+    k = 0  # cycles since this process started
+    j = 0  # cycles since the session started: the run's duration and the log count these
     try:
-        while steps is None or k < steps:
+        while True:
+            if steps is not None and (j >= steps or (not core.started and k >= steps)):
+                end_reason = "duration" if core.started else "no robot within the duration"
+                break
+            arrivals.arrival = -1
+            upcoming = sched.deadline
             now = sched.wait()
+            if arrivals.arrival >= 0:  # phase of the arrival in the period before this wake
+                phase = arrivals.arrival - (upcoming - ts_ns)
+                err = (phase - (ts_ns - LEAD_NS) + ts_ns // 2) % ts_ns - ts_ns // 2
+                sched.nudge(PLL_GAIN * err)
             if stop():
                 end_reason = f"signal {stop_reason()}".strip()
                 break
-            if t0 is None:
-                t0 = now
             fresh_before = core.rx.counters.fresh
             step = core.step(now_ns=now, inbox=endpoint.receive_all())
             for data in step.outbox:
                 endpoint.send(data)
             got = core.rx.counters.fresh > fresh_before
-            if not got:
-                idle += 1
-            if k < capacity:
-                if got and core.rtt_ns >= 0:
-                    rtts[n_rtt] = core.rtt_ns
-                    n_rtt += 1
-                if core.started:
-                    a["q_c"][k], a["dq_c"][k], a["q_rd"][k], a["tau_c"][k] = core.q_c, core.dq_c, core.q_rd, core.tau_c
-                    a["x_ref"][k], a["x_c"][k] = core.x_ref, core.controller.x
+            if core.started:
+                if t0 is None:
+                    t0 = now
+                if not got:
+                    idle += 1
+                if j < capacity:
+                    if got and core.rtt_ns >= 0:
+                        rtts[n_rtt] = core.rtt_ns
+                        n_rtt += 1
+                    a["q_c"][j], a["dq_c"][j], a["q_rd"][j], a["tau_c"][j] = core.q_c, core.dq_c, core.q_rd, core.tau_c
+                    a["x_ref"][j], a["x_c"][j] = core.x_ref, core.controller.x
                     d = core.q_c - core.q_rd
-                    a["drift"][k] = math.sqrt(d.dot(d))
-                a["t"][k], a["t_clock"][k], a["beta"][k] = (now - t0) * 1e-9, now * 1e-9, port.coef
-                a["E2_in"][k], a["E2_out"][k], a["E2_diss"][k] = port.e_in, port.e_out, port.e_diss
-                a["S2"][k], a["W2"][k] = port.shortage, port.w
-                log.steps = k + 1
+                    a["drift"][j] = math.sqrt(d.dot(d))
+                    a["t"][j], a["t_clock"][j], a["beta"][j] = (now - t0) * 1e-9, now * 1e-9, port.coef
+                    a["E2_in"][j], a["E2_out"][j], a["E2_diss"][j] = port.e_in, port.e_out, port.e_diss
+                    a["S2"][j], a["W2"][j] = port.shortage, port.w
+                    log.steps = j + 1
+                j += 1
             sched.done()
             k += 1
     finally:
+        arrivals.selector.close()
         endpoint.close()
     summary = {
         "node": "cloud",
@@ -82,11 +129,13 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "variant": scenario.variant,
         "ended": end_reason,
         "cycles": k,
+        "session_cycles": j,
         "loop": sched.stats(),
+        "realtime": realtime,
         "packets": packets(endpoint, core.rx),
         "rtt_ms": rtt_ms(rtts[:n_rtt]),
         "session": {"established": core.started},
-        "idle_cycles": idle,
+        "idle_cycles": idle,  # session cycles without a fresh state
         "robot_link": {"lost": sum(e["event"] == "robot lost" for e in core.events),
                        "idle_at_end": core.idle, "events": core.events},
         "passivity_ok": port.w_min >= -PASSIVITY_TOL_J,

@@ -50,8 +50,9 @@ class FixedRateScheduler:
         now = clock()
         if now < deadline:
             remaining = deadline - now - self.spin
-            if remaining > 0:
+            while remaining > 0:  # a sleep may return early (a select-based one does on a packet)
                 self.sleep(remaining * 1e-9)
+                remaining = deadline - clock() - self.spin
             while clock() < deadline:
                 pass
             now = clock()
@@ -71,6 +72,12 @@ class FixedRateScheduler:
         self._start = now
         self._starts[self.cycles % self.capacity] = now
         return now
+
+    def nudge(self, delta_ns: int, limit_ns: int = 20_000) -> int:
+        """Shift the schedule by ``delta_ns`` (clamped to ±``limit_ns``): phase locking; returns the shift."""
+        delta = max(-limit_ns, min(limit_ns, int(delta_ns)))
+        self.deadline += delta
+        return delta
 
     def done(self) -> None:
         """Mark the end of this cycle's work (its compute time)."""

@@ -19,6 +19,7 @@ import numpy as np
 from common.config import Scenario
 from common.node_report import packets, rtt_ms, success_rate
 from common.runlog import RunLog
+from common.realtime import try_realtime
 from common.scheduler import FixedRateScheduler
 from common.summary import PASSIVITY_TOL_J, write_summary
 from common.udp_endpoint import UdpEndpoint
@@ -29,8 +30,12 @@ DEFAULT_CAPACITY_S = 600.0  # cycles kept in the log when no duration is given
 
 
 def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,
-              out: Path, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "") -> dict:
-    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``."""
+              out: Path, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "",
+              rt_priority: int | None = 50, cpu: int | None = None) -> dict:
+    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``.
+
+    rt_priority: SCHED_FIFO priority to ask for (None: stay SCHED_OTHER); cpu: pin to this CPU.
+    """
     plant = MujocoPlant.from_scenario(scenario)
     core = RobotCore.from_scenario(scenario, plant.damping)
     ts_ns = int(round(scenario.scenario.ts_s * 1e9))
@@ -47,6 +52,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     diverged = ""
     end_reason = "duration"
     port = core.port
+    realtime = try_realtime(rt_priority, cpu)
     gc.collect()
     gc.freeze()  # start-up objects never move again: young collections stay short
     sched.start()
@@ -98,6 +104,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "ended": end_reason,
         "cycles": k,
         "loop": sched.stats(),
+        "realtime": realtime,
         "packets": packets(endpoint, core.rx),
         "rtt_ms": rtt_ms(rtts[:n_rtt]),
         "session": {"established": session >= 0, "start_cycle": session if session >= 0 else None},

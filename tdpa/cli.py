@@ -189,6 +189,10 @@ def _node_options(f):
         click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key."),
         click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
                      help="Folder for log.npz and summary.json."),
+        click.option("--rt-priority", type=click.IntRange(1, 99), default=50, show_default=True,
+                     help="SCHED_FIFO priority, where permitted (else SCHED_OTHER, noted in the summary)."),
+        click.option("--no-rt", is_flag=True, help="Stay SCHED_OTHER."),
+        click.option("--cpu", type=click.IntRange(0), default=None, help="Pin the process to this CPU."),
     ]):
         f = opt(f)
     return f
@@ -196,7 +200,8 @@ def _node_options(f):
 
 @main.command(epilog=_NODE_EPILOG)
 @_node_options
-def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path) -> None:
+def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path,
+          rt_priority: int, no_rt: bool, cpu: int | None) -> None:
     """Run the robot node: the MuJoCo plant and the robot core behind a UDP socket at 1 kHz."""
     from common.shutdown import StopFlag
     from common.udp_endpoint import parse_address
@@ -205,14 +210,16 @@ def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides
     sc = _node_scenario(scenario, overrides, duration)
     stop = StopFlag().install()
     s = run_robot(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
-                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason)
+                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
+                  rt_priority=None if no_rt else rt_priority, cpu=cpu)
     click.echo(f"robot: {s['cycles']} cycles, ended by {s['ended']}, success rate "
                f"{s['command_success_rate']['overall']:.3f} -> {out / 'summary.json'}")
 
 
 @main.command(epilog=_NODE_EPILOG)
 @_node_options
-def cloud(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path) -> None:
+def cloud(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path,
+          rt_priority: int, no_rt: bool, cpu: int | None) -> None:
     """Run the cloud node: the cloud core and its controller behind a UDP socket at 1 kHz."""
     from cloud_node.runner import run_cloud
     from common.shutdown import StopFlag
@@ -221,7 +228,8 @@ def cloud(scenario: str, bind: str, peer: str, duration: float | None, overrides
     sc = _node_scenario(scenario, overrides, duration)
     stop = StopFlag().install()
     s = run_cloud(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
-                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason)
+                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
+                  rt_priority=None if no_rt else rt_priority, cpu=cpu)
     click.echo(f"cloud: {s['cycles']} cycles, ended by {s['ended']} -> {out / 'summary.json'}")
 
 
@@ -239,11 +247,13 @@ Example (the shim between a robot on :47000 and a cloud on :47001):
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None, help="Seconds (default: until stopped).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--no-rt", is_flag=True, help="Stay SCHED_OTHER (default: SCHED_FIFO 50 where permitted).")
 def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up: str, down: str, seed: int,
-          duration: float | None, out: Path) -> None:
+          duration: float | None, out: Path, no_rt: bool) -> None:
     """Run the userspace netem shim: a UDP proxy that delays, jitters and drops each direction."""
     import time as _time
 
+    from common.realtime import try_realtime
     from common.shutdown import StopFlag
     from common.summary import write_summary
     from common.udp_endpoint import parse_address
@@ -257,6 +267,7 @@ def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up
                    to_cloud=parse_address(to_cloud, "--to-cloud"), to_robot=parse_address(to_robot, "--to-robot"),
                    up=Link.from_config(up_cfg, f"{seed}/up"), down=Link.from_config(down_cfg, f"{seed}/down"))
     stop = StopFlag().install()
+    realtime = try_realtime(None if no_rt else 50)
     until = _time.monotonic_ns() + int(duration * 1e9) if duration else None
     try:
         shim.run(until_ns=until, stop=stop)
@@ -264,7 +275,7 @@ def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up
         shim.close()
     out.mkdir(parents=True, exist_ok=True)
     summary = {"node": "netem", "up_spec": up, "down_spec": down, "seed": seed,
-               "ended": f"signal {stop.reason}" if stop() else "duration", **shim.summary()}
+               "ended": f"signal {stop.reason}" if stop() else "duration", "realtime": realtime, **shim.summary()}
     write_summary(out / "summary.json", summary)
     click.echo(f"netem: up {summary['up']['in']} in / {summary['up']['out']} out, down {summary['down']['in']} in / "
                f"{summary['down']['out']} out -> {out / 'summary.json'}")
