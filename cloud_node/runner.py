@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import gc
 import math
-import selectors
+import select
 import time
 from pathlib import Path
 from typing import Callable
@@ -28,7 +28,7 @@ from common.config import Scenario
 from common.node_report import packets, rtt_ms
 from common.runlog import RunLog
 from common.realtime import try_realtime
-from common.scheduler import FixedRateScheduler
+from common.scheduler import SPIN_FIFO_NS, FixedRateScheduler
 from common.summary import PASSIVITY_TOL_J, write_summary
 from common.udp_endpoint import UdpEndpoint
 
@@ -38,16 +38,19 @@ PLL_GAIN = 0.05
 
 
 class _ArrivalSleep:
-    """A scheduler sleep that notes when the socket first becomes readable in a cycle."""
+    """A scheduler sleep that notes when the socket first becomes readable in a cycle.
+
+    ``select.select`` has microsecond timeouts; epoll and poll round up to whole milliseconds, which
+    oversleeps a 1 kHz deadline.
+    """
 
     def __init__(self, sock) -> None:
-        self.selector = selectors.DefaultSelector()
-        self.selector.register(sock, selectors.EVENT_READ)
+        self.sock = sock
         self.arrival = -1
 
     def __call__(self, seconds: float) -> None:
         if self.arrival < 0:
-            if self.selector.select(seconds):
+            if select.select([self.sock], [], [], seconds)[0]:
                 self.arrival = time.monotonic_ns()
         else:
             time.sleep(seconds)
@@ -74,6 +77,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     port = core.port
     end_reason = "duration"
     realtime = try_realtime(rt_priority, cpu)
+    sched.spin = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else sched.spin
     gc.collect()
     gc.freeze()
     sched.start()
@@ -121,7 +125,6 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             sched.done()
             k += 1
     finally:
-        arrivals.selector.close()
         endpoint.close()
     summary = {
         "node": "cloud",

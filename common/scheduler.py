@@ -17,6 +17,8 @@ import numpy as np
 
 from common.errors import LocalError
 
+SPIN_FIFO_NS = 80_000  # under SCHED_FIFO a sleep wakes within tens of us: spin less, share the CPUs
+
 
 class FixedRateScheduler:
     """period_ns [ns]; capacity: cycles kept for the percentiles (counters are exact beyond it)."""

@@ -2,15 +2,16 @@
 
 Packets arriving on the robot-facing socket go, impaired by the ``up`` link, to the cloud from the
 cloud-facing socket; packets arriving on the cloud-facing socket go, impaired by ``down``, to the robot
-from the robot-facing socket. Releases are timed by sleeping in ``select`` until shortly before the
-earliest one and spinning the rest (libuv's 1 ms timers are too coarse). Sans-IO parts: the Link
-models; this file is the thin real-time shell around them.
+from the robot-facing socket. Releases are timed by sleeping in ``select.select`` (microsecond
+timeouts; epoll and poll round up to whole milliseconds, as libuv's 1 ms timers do) until shortly
+before the earliest one and spinning the rest. The Link models are the sans-IO part; this file is the
+thin real-time shell around them.
 """
 
 from __future__ import annotations
 
 import heapq
-import selectors
+import select
 import socket
 import time
 from dataclasses import dataclass, field
@@ -21,6 +22,7 @@ import numpy as np
 from netem.link import Link
 
 SPIN_NS = 150_000  # spin this long before a release instead of trusting select's timeout
+SPIN_FIFO_NS = 50_000  # under SCHED_FIFO select wakes within tens of us: spin less, leave the CPUs to the nodes
 MAX_DATAGRAM = 65535
 
 
@@ -55,9 +57,8 @@ class UdpShim:
         self.stats = {"up": DirectionStats(), "down": DirectionStats()}
         self._heap: list[tuple[int, int, str, int, bytes]] = []  # (release, order, direction, arrival, data)
         self._order = 0
-        self.selector = selectors.DefaultSelector()
-        self.selector.register(self.robot_sock, selectors.EVENT_READ, "up")
-        self.selector.register(self.cloud_sock, selectors.EVENT_READ, "down")
+        self.spin_ns = SPIN_NS
+        self._direction = {self.robot_sock: "up", self.cloud_sock: "down"}
 
     @staticmethod
     def _bind(addr: tuple[str, int]) -> socket.socket:
@@ -106,16 +107,17 @@ class UdpShim:
         while not stop() and (until_ns is None or clock() < until_ns):
             now = clock()
             wait_ns = (self._heap[0][0] - now) if self._heap else 10_000_000
-            if wait_ns > SPIN_NS:
-                for key, _ in self.selector.select(timeout=min(wait_ns - SPIN_NS, 10_000_000) / 1e9):
-                    self._drain(key.data, clock())
+            if wait_ns > self.spin_ns:
+                ready, _, _ = select.select(list(self._direction), [], [],
+                                            min(wait_ns - self.spin_ns, 10_000_000) / 1e9)
+                for sock in ready:
+                    self._drain(self._direction[sock], clock())
             else:
                 self._drain("up", now)
                 self._drain("down", now)
             self._release_due(clock())
 
     def close(self) -> None:
-        self.selector.close()
         self.robot_sock.close()
         self.cloud_sock.close()
 

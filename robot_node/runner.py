@@ -20,7 +20,7 @@ from common.config import Scenario
 from common.node_report import packets, rtt_ms, success_rate
 from common.runlog import RunLog
 from common.realtime import try_realtime
-from common.scheduler import FixedRateScheduler
+from common.scheduler import SPIN_FIFO_NS, FixedRateScheduler
 from common.summary import PASSIVITY_TOL_J, write_summary
 from common.udp_endpoint import UdpEndpoint
 from robot_node.core import RobotCore
@@ -47,12 +47,13 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     rtts = np.zeros(capacity, dtype=np.int64)
     n_rtt = 0
     endpoint = UdpEndpoint(bind, peer)
-    sched = FixedRateScheduler(ts_ns, capacity=capacity)
+    sched = FixedRateScheduler(ts_ns, capacity=capacity)  # spin set once the policy is known
     speed_limit = scenario.robot.max_joint_speed_rad_s
     diverged = ""
     end_reason = "duration"
     port = core.port
     realtime = try_realtime(rt_priority, cpu)
+    sched.spin = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else sched.spin
     gc.collect()
     gc.freeze()  # start-up objects never move again: young collections stay short
     sched.start()

@@ -189,8 +189,9 @@ def _node_options(f):
         click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key."),
         click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
                      help="Folder for log.npz and summary.json."),
-        click.option("--rt-priority", type=click.IntRange(1, 99), default=50, show_default=True,
-                     help="SCHED_FIFO priority, where permitted (else SCHED_OTHER, noted in the summary)."),
+        click.option("--rt-priority", type=click.IntRange(1, 99), default=None,
+                     help="SCHED_FIFO priority, where permitted, else SCHED_OTHER, noted in the summary "
+                          "(default: robot 60, cloud 55; the shim runs at 50)."),
         click.option("--no-rt", is_flag=True, help="Stay SCHED_OTHER."),
         click.option("--cpu", type=click.IntRange(0), default=None, help="Pin the process to this CPU."),
     ]):
@@ -201,7 +202,7 @@ def _node_options(f):
 @main.command(epilog=_NODE_EPILOG)
 @_node_options
 def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path,
-          rt_priority: int, no_rt: bool, cpu: int | None) -> None:
+          rt_priority: int | None, no_rt: bool, cpu: int | None) -> None:
     """Run the robot node: the MuJoCo plant and the robot core behind a UDP socket at 1 kHz."""
     from common.shutdown import StopFlag
     from common.udp_endpoint import parse_address
@@ -211,7 +212,7 @@ def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides
     stop = StopFlag().install()
     s = run_robot(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
                   duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
-                  rt_priority=None if no_rt else rt_priority, cpu=cpu)
+                  rt_priority=None if no_rt else (rt_priority or 60), cpu=cpu)
     click.echo(f"robot: {s['cycles']} cycles, ended by {s['ended']}, success rate "
                f"{s['command_success_rate']['overall']:.3f} -> {out / 'summary.json'}")
 
@@ -219,7 +220,7 @@ def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides
 @main.command(epilog=_NODE_EPILOG)
 @_node_options
 def cloud(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path,
-          rt_priority: int, no_rt: bool, cpu: int | None) -> None:
+          rt_priority: int | None, no_rt: bool, cpu: int | None) -> None:
     """Run the cloud node: the cloud core and its controller behind a UDP socket at 1 kHz."""
     from cloud_node.runner import run_cloud
     from common.shutdown import StopFlag
@@ -229,7 +230,7 @@ def cloud(scenario: str, bind: str, peer: str, duration: float | None, overrides
     stop = StopFlag().install()
     s = run_cloud(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
                   duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
-                  rt_priority=None if no_rt else rt_priority, cpu=cpu)
+                  rt_priority=None if no_rt else (rt_priority or 55), cpu=cpu)
     click.echo(f"cloud: {s['cycles']} cycles, ended by {s['ended']} -> {out / 'summary.json'}")
 
 
@@ -258,7 +259,7 @@ def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up
     from common.summary import write_summary
     from common.udp_endpoint import parse_address
     from netem.link import Link
-    from netem.proxy import UdpShim
+    from netem.proxy import SPIN_FIFO_NS, SPIN_NS, UdpShim
     from netem.spec import parse_spec
 
     up_cfg, down_cfg = parse_spec(up), parse_spec(down)
@@ -268,6 +269,7 @@ def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up
                    up=Link.from_config(up_cfg, f"{seed}/up"), down=Link.from_config(down_cfg, f"{seed}/down"))
     stop = StopFlag().install()
     realtime = try_realtime(None if no_rt else 50)
+    shim.spin_ns = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else SPIN_NS
     until = _time.monotonic_ns() + int(duration * 1e9) if duration else None
     try:
         shim.run(until_ns=until, stop=stop)
