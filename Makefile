@@ -27,7 +27,8 @@ test-all: install
 
 # Benchmarks and long sweeps stay out of the timed tests.
 bench: install
-	$(BIN)/tdpa bench --repeat 5
+	$(BIN)/tdpa bench lockstep --repeat 5
+	$(BIN)/tdpa bench realtime --duration 60
 
 # The README's FR3 table and figures (about 5 minutes on 2 cores).
 sweep: install

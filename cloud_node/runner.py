@@ -79,7 +79,8 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     realtime = try_realtime(rt_priority, cpu)
     sched.spin = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else sched.spin
     gc.collect()
-    gc.freeze()
+    gc.freeze()  # start-up objects never move again
+    gc.disable()  # no collector pauses in the loop: it makes no reference cycles, refcounting frees the rest
     sched.start()
     t0 = None
     k = 0  # cycles since this process started
@@ -125,6 +126,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             sched.done()
             k += 1
     finally:
+        gc.enable()
         endpoint.close()
     summary = {
         "node": "cloud",

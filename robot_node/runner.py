@@ -55,7 +55,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     realtime = try_realtime(rt_priority, cpu)
     sched.spin = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else sched.spin
     gc.collect()
-    gc.freeze()  # start-up objects never move again: young collections stay short
+    gc.freeze()  # start-up objects never move again
+    gc.disable()  # no collector pauses in the loop: it makes no reference cycles, refcounting frees the rest
     sched.start()
     t0 = None
     k = 0
@@ -96,6 +97,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             sched.done()
             k += 1
     finally:
+        gc.enable()
         endpoint.close()
     session = core.session_cycle
     summary = {

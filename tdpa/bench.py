@@ -11,6 +11,7 @@ less with the machine's load than the raw real-time factor does.
 from __future__ import annotations
 
 import cProfile
+import json
 import pstats
 import statistics
 import time
@@ -92,4 +93,44 @@ def lockstep_bench(*, repeat: int, out: Path) -> str:
     out.mkdir(parents=True, exist_ok=True)
     write_summary(out / "bench.json", results)
     lines.append(f"wrote {out / 'bench.json'}")
+    return "\n".join(lines)
+
+
+def realtime_bench(*, duration: float, out: Path, base_port: int = 47100) -> str:
+    """``tdpa run fr3-circle`` for ``duration`` s without and with the shim, against lockstep at the same link."""
+    from tdpa.launcher import launch
+    from netem.spec import parse_spec
+
+    spec = "delay 40ms 2ms loss 3%"
+    cases = {"no shim": None, f"shim '{spec}'": spec}
+    results: dict[str, Any] = {"duration_s": duration, "runs": {}}
+    lines = [f"real runs of fr3-circle, {duration:g} s each, on this machine:"]
+    for i, (label, netem) in enumerate(cases.items()):
+        sets = [f"scenario.duration_s={duration!r}"]
+        sc = load_scenario("fr3-circle", overrides=sets)
+        run = launch(sc, "fr3-circle", [], base=base_port + 10 * i, duration=duration, out=out / f"run{i}",
+                     netem=netem)
+        nodes = {n: json.loads((out / f"run{i}" / n / "summary.json").read_text()) for n in ("robot", "cloud")}
+        link = parse_spec(netem) if netem else None
+        lock_sets = sets + [f"netem.{d}.{k}={getattr(link, k) if link else 0.0!r}" for d in ("up", "down")
+                            for k in ("delay_ms", "jitter_ms", "loss_pct")]
+        lock = simulate(load_scenario("fr3-circle", overrides=lock_sets)).summary
+        entry = {"run": run, "robot_loop": nodes["robot"]["loop"], "cloud_loop": nodes["cloud"]["loop"],
+                 "command_success_rate": nodes["robot"]["command_success_rate"],
+                 "realtime": nodes["robot"]["realtime"], "lockstep_mse_m2": lock["mse_m2"]}
+        results["runs"][label] = entry
+        for n in ("robot", "cloud"):
+            lp = nodes[n]["loop"]
+            pe = lp["period_error_us"]
+            lines.append(f"  {label:28s} {n}: period error p50/p99/p99.9/max {pe['p50']:.0f}/{pe['p99']:.0f}/"
+                         f"{pe['p999']:.0f}/{pe['max']:.0f} us; compute p50/p99/max {lp['compute_us']['p50']:.0f}/"
+                         f"{lp['compute_us']['p99']:.0f}/{lp['compute_us']['max']:.0f} us; missed "
+                         f"{lp['missed_deadlines']}, longest run {lp['max_consecutive_missed']}")
+        cs = entry["command_success_rate"]
+        lines.append(f"  {label:28s} success rate {cs['overall']:.4f} (worst 100 cycles {cs['worst_window']:.2f}); "
+                     f"MSE real {run.get('mse_m2', float('nan')):.3g} m2 vs lockstep {lock['mse_m2']:.3g} m2; "
+                     f"passivity {'ok' if run.get('passivity_ok') else 'VIOLATED'}; {entry['realtime']['policy']}")
+    out.mkdir(parents=True, exist_ok=True)
+    write_summary(out / "bench_realtime.json", results)
+    lines.append(f"wrote {out / 'bench_realtime.json'}")
     return "\n".join(lines)

@@ -157,15 +157,26 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
 @main.command(epilog="""\b
 Examples:
   tdpa bench                 # lockstep speed of planar-fig5 and fr3-circle, plus a profile
-  tdpa bench --repeat 9 --out runs/bench""")
-@click.option("--repeat", type=click.IntRange(1), default=5, show_default=True, help="Runs per scenario.")
+  tdpa bench lockstep --repeat 9
+  tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim""")
+@click.argument("what", type=click.Choice(["lockstep", "realtime"]), default="lockstep")
+@click.option("--repeat", type=click.IntRange(1), default=5, show_default=True, help="lockstep: runs per scenario.")
+@click.option("--duration", type=click.FloatRange(min=1), default=60.0, show_default=True,
+              help="realtime: seconds per run.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs/bench"), show_default=True)
-def bench(repeat: int, out: Path) -> None:
-    """Measure lockstep speed (real-time factor, median and best of REPEAT) against a reference
-    workload timed in the same run, and profile one FR3 run by component. Writes OUT/bench.json."""
-    from tdpa.bench import lockstep_bench
+def bench(what: str, repeat: int, duration: float, out: Path) -> None:
+    """Benchmarks, outside the timed tests.
 
-    click.echo(lockstep_bench(repeat=repeat, out=out))
+    lockstep: real-time factor (median and best of REPEAT) with and without the run log, against a
+    reference workload timed in the same run, and a profile of one FR3 run by component.
+    realtime: the loop timing, success rate and tracking of real runs against lockstep at the same link.
+    """
+    from tdpa.bench import lockstep_bench, realtime_bench
+
+    if what == "lockstep":
+        click.echo(lockstep_bench(repeat=repeat, out=out))
+    else:
+        click.echo(realtime_bench(duration=duration, out=out))
 
 
 def _node_scenario(scenario: str, overrides: tuple[str, ...], duration: float | None):

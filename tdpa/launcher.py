@@ -85,6 +85,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
     ref = scenario.reference
     run = {
         "scenario": scenario.scenario.name, "variant": scenario.variant, "netem": netem, "base_port": base,
+        "out": str(out),
         "duration_s": duration, "exit_codes": codes, "interrupted": interrupted[0] if interrupted else None,
         **merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
                          surface_z=ref.center[2] if ref.kind == "circle" else None),

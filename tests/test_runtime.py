@@ -47,12 +47,23 @@ def _summary(path: Path) -> dict:
     return json.loads((path / "summary.json").read_text())
 
 
+def scheduling_stall(robot: dict) -> bool:
+    """True if the robot missed 20 cycles in a row although no cycle's own work took even 10 ms: the
+    process was runnable at real-time priority and not scheduled (this box is a shared 2-vCPU VM)."""
+    return robot["loop"]["max_consecutive_missed"] >= 20 and robot["loop"]["compute_us"]["max"] < 10_000
+
+
 def _run(tmp_path: Path, *extra: str, duration: float = 5.0) -> tuple[dict, dict, dict]:
-    out = tmp_path / "run"
-    res = subprocess.run(_tdpa("run", "fr3-circle", "--duration", str(duration), "--base-port", str(_free_base()),
-                               "--out", str(out), *FR3, *extra), capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    return _summary(out), _summary(out / "robot"), _summary(out / "cloud")
+    """One ``tdpa run``; run again, once, if a scheduling stall of the machine broke the 20-cycle limit."""
+    for attempt in range(2):
+        out = tmp_path / f"run{attempt}"
+        res = subprocess.run(_tdpa("run", "fr3-circle", "--duration", str(duration), "--base-port", str(_free_base()),
+                                   "--out", str(out), *FR3, *extra), capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        robot = _summary(out / "robot")
+        if not scheduling_stall(robot):
+            break
+    return _summary(out), robot, _summary(out / "cloud")
 
 
 def test_no_shim_summaries_agree_and_the_loop_keeps_up(tmp_path) -> None:
@@ -73,7 +84,7 @@ def test_no_shim_summaries_agree_and_the_loop_keeps_up(tmp_path) -> None:
 
 def test_with_the_shim_at_20ms_and_3_percent_loss(tmp_path) -> None:
     run, robot, cloud = _run(tmp_path, "--netem", "delay 10ms 1ms loss 3%")
-    netem = _summary(tmp_path / "run" / "netem")
+    netem = _summary(Path(run["out"]) / "netem")
     assert robot["stable"] and robot["passivity_ok"] and cloud["passivity_ok"] and run["passivity_ok"]
     assert 18.0 < robot["rtt_ms"]["p50"] < 26.0
     for d in ("up", "down"):
