@@ -33,10 +33,11 @@ def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duratio
     cmds = {
         "robot": [*me, "robot", scenario_arg, "--bind", f"{HOST}:{base}", "--peer", f"{HOST}:{robot_peer}",
                   "--duration", str(duration), "--out", str(out / "robot"), *sets],
-        # the cloud's duration counts from its session start, after the robot's first packet: it stops
-        # after the robot, so the robot's session ends by its own clock
+        # the cloud's duration counts from its session start, and it gets half a second more: the robot
+        # counts executed cycles, so after any stall its run ends later than 'duration' of wall time,
+        # and its session must end by its own clock, not by the cloud's
         "cloud": [*me, "cloud", scenario_arg, "--bind", f"{HOST}:{base + 1}", "--peer", f"{HOST}:{cloud_peer}",
-                  "--duration", str(duration), "--out", str(out / "cloud"), *sets],
+                  "--duration", str(duration + 0.5), "--out", str(out / "cloud"), *sets],
     }
     if netem:
         cmds["netem"] = [*me, "netem", "--robot-listen", f"{HOST}:{base + 2}", "--to-cloud", f"{HOST}:{base + 1}",
