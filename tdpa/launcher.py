@@ -8,6 +8,7 @@ run's tracking and passivity figures, on the lockstep definitions.
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -84,12 +85,18 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
         errors = {n: (out / f"{n}.stderr").read_text(errors="replace")[-2000:] for n in procs}
         raise LocalError(f"a node wrote no summary (exit codes {codes}); stderr tails: {errors}")
     ref = scenario.reference
+    merged = merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
+                            surface_z=ref.center[2] if ref.kind == "circle" else None)
     run = {
         "scenario": scenario.scenario.name, "variant": scenario.variant, "netem": netem, "base_port": base,
         "out": str(out),
         "duration_s": duration, "exit_codes": codes, "interrupted": interrupted[0] if interrupted else None,
-        **merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
-                         surface_z=ref.center[2] if ref.kind == "circle" else None),
+        **merged,
     }
     write_summary(out / "summary.json", run)
+    if run["merged"]:  # the robot's summary gets the tracking figures too, marked as merged
+        robot_summary = json.loads((out / "robot" / "summary.json").read_text(encoding="utf-8"))
+        robot_summary["tracking"] = {"source": "robot and cloud logs merged on the host clock by tdpa run",
+                                     **merged}
+        write_summary(out / "robot" / "summary.json", robot_summary)
     return run

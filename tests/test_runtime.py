@@ -79,6 +79,7 @@ def test_no_shim_summaries_agree_and_the_loop_keeps_up(tmp_path) -> None:
     assert robot["stable"] and robot["passivity_ok"] and cloud["passivity_ok"]
     assert robot["safe_mode"]["entered"] == 0
     assert run["merged"] and run["passivity_ok"] and run["final_error_m"] < 0.1
+    assert robot["tracking"]["mse_m2"] == run["mse_m2"] and robot["tracking"]["passivity_ok"]
     assert 0.0 < robot["rtt_ms"]["p50"] < 5.0
 
 
