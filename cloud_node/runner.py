@@ -14,7 +14,6 @@ comes from sleeping in ``select`` on the socket until the cycle's spin phase.
 
 from __future__ import annotations
 
-import gc
 import math
 import select
 import time
@@ -25,11 +24,10 @@ import numpy as np
 
 from cloud_node.core import CloudCore
 from common.config import Scenario
-from common.node_report import packets, rtt_ms
+from common.node_report import packets, port_figures, rtt_ms, write_outputs
 from common.runlog import RunLog
-from common.realtime import try_realtime
-from common.scheduler import SPIN_FIFO_NS, FixedRateScheduler
-from common.summary import PASSIVITY_TOL_J, write_summary
+from common.realtime import enter_loop, leave_loop
+from common.scheduler import FixedRateScheduler
 from common.udp_endpoint import UdpEndpoint
 
 DEFAULT_CAPACITY_S = 600.0
@@ -76,11 +74,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     sched = FixedRateScheduler(ts_ns, capacity=capacity, sleep=arrivals)
     port = core.port
     end_reason = "duration"
-    realtime = try_realtime(rt_priority, cpu)
-    sched.spin = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else sched.spin
-    gc.collect()
-    gc.freeze()  # start-up objects never move again
-    gc.disable()  # no collector pauses in the loop: it makes no reference cycles, refcounting frees the rest
+    realtime = enter_loop(sched, rt_priority, cpu)
     sched.start()
     t0 = None
     k = 0  # cycles since this process started
@@ -126,7 +120,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             sched.done()
             k += 1
     finally:
-        gc.enable()
+        leave_loop()
         endpoint.close()
     summary = {
         "node": "cloud",
@@ -143,12 +137,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "idle_cycles": idle,  # session cycles without a fresh state
         "robot_link": {"lost": sum(e["event"] == "robot lost" for e in core.events),
                        "idle_at_end": core.idle, "events": core.events},
-        "passivity_ok": port.w_min >= -PASSIVITY_TOL_J,
-        "w2_min_J": port.w_min,
-        "beta_max": port.coef_max,
-        "pc_active_steps": port.active_steps,
+        **port_figures(port, 2),
     }
-    out.mkdir(parents=True, exist_ok=True)
-    log.save(out / "log.npz")
-    write_summary(out / "summary.json", summary)
+    write_outputs(out, log, summary)
     return summary

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
+from common.passivity_port import PassivityPort
 from common.receiver import Receiver
+from common.runlog import RunLog
+from common.summary import PASSIVITY_TOL_J, write_summary
 from common.udp_endpoint import UdpEndpoint
 
 
@@ -31,3 +36,18 @@ def success_rate(fresh: np.ndarray, window: int = 100) -> dict:
     f = fresh.astype(float)
     worst = float(np.convolve(f, np.ones(window), "valid").min() / window) if f.size >= window else float(f.mean())
     return {"overall": float(f.mean()), "worst_window": worst, "window_cycles": window}
+
+
+def port_figures(port: PassivityPort, side: int) -> dict:
+    """A node's passivity figures: its port's ``W >= 0`` at every step (with the running-max rule,
+    this side's share of the channel's passivity), the lowest W, the PC's peak and activity."""
+    coef = "alpha_max" if side == 1 else "beta_max"
+    return {"passivity_ok": port.w_min >= -PASSIVITY_TOL_J, f"w{side}_min_J": port.w_min,
+            coef: port.coef_max, "pc_active_steps": port.active_steps}
+
+
+def write_outputs(out: Path, log: RunLog, summary: dict) -> None:
+    """``out/log.npz`` and ``out/summary.json``."""
+    out.mkdir(parents=True, exist_ok=True)
+    log.save(out / "log.npz")
+    write_summary(out / "summary.json", summary)

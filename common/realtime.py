@@ -7,6 +7,7 @@ not permitted (no root, no CAP_SYS_NICE, a container), it falls back quietly and
 
 from __future__ import annotations
 
+import gc
 import os
 
 
@@ -29,3 +30,22 @@ def try_realtime(priority: int | None = 50, cpu: int | None = None) -> dict:
         except (OSError, AttributeError) as exc:
             got["cpu_note"] = f"pinning to CPU {cpu} not possible ({exc})"
     return got
+
+
+def enter_loop(sched, rt_priority: int | None, cpu: int | None) -> dict:
+    """Prepare a process for its 1 kHz loop: real-time policy where permitted (then a shorter spin,
+    since a SCHED_FIFO sleep wakes within tens of us), and no collector pauses: start-up objects are
+    frozen and the collector is off, as the loop makes no reference cycles. Undo with :func:`leave_loop`."""
+    from common.scheduler import SPIN_FIFO_NS
+
+    got = try_realtime(rt_priority, cpu)
+    if got["policy"] == "SCHED_FIFO":
+        sched.spin = SPIN_FIFO_NS
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    return got
+
+
+def leave_loop() -> None:
+    gc.enable()

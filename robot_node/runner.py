@@ -9,7 +9,6 @@ the rest of the run (local damping, ``stable: false``).
 
 from __future__ import annotations
 
-import gc
 import math
 from pathlib import Path
 from typing import Callable
@@ -17,11 +16,10 @@ from typing import Callable
 import numpy as np
 
 from common.config import Scenario
-from common.node_report import packets, rtt_ms, success_rate
+from common.node_report import packets, port_figures, rtt_ms, success_rate, write_outputs
 from common.runlog import RunLog
-from common.realtime import try_realtime
-from common.scheduler import SPIN_FIFO_NS, FixedRateScheduler
-from common.summary import PASSIVITY_TOL_J, write_summary
+from common.realtime import enter_loop, leave_loop
+from common.scheduler import FixedRateScheduler
 from common.udp_endpoint import UdpEndpoint
 from robot_node.core import RobotCore
 from robot_node.plant import MujocoPlant
@@ -47,16 +45,12 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     rtts = np.zeros(capacity, dtype=np.int64)
     n_rtt = 0
     endpoint = UdpEndpoint(bind, peer)
-    sched = FixedRateScheduler(ts_ns, capacity=capacity)  # spin set once the policy is known
+    sched = FixedRateScheduler(ts_ns, capacity=capacity)  # enter_loop sets the spin
     speed_limit = scenario.robot.max_joint_speed_rad_s
     diverged = ""
     end_reason = "duration"
     port = core.port
-    realtime = try_realtime(rt_priority, cpu)
-    sched.spin = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else sched.spin
-    gc.collect()
-    gc.freeze()  # start-up objects never move again
-    gc.disable()  # no collector pauses in the loop: it makes no reference cycles, refcounting frees the rest
+    realtime = enter_loop(sched, rt_priority, cpu)
     sched.start()
     t0 = None
     k = 0
@@ -97,7 +91,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             sched.done()
             k += 1
     finally:
-        gc.enable()
+        leave_loop()
         endpoint.close()
     session = core.session_cycle
     summary = {
@@ -116,15 +110,10 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "safe_mode": core.safe_mode_summary(),
         "stable": not diverged,
         "diverged": diverged or None,
-        "passivity_ok": port.w_min >= -PASSIVITY_TOL_J,  # W1 >= 0 at every step: this port's share
-        "w1_min_J": port.w_min,
-        "alpha_max": port.coef_max,
-        "pc_active_steps": port.active_steps,
+        **port_figures(port, 1),
         "torque_saturated_steps": plant.saturated_steps,
         "torque_rate_limited_steps": plant.rate_limited_steps,
         "velocity_limited_steps": plant.velocity_limited_steps,
     }
-    out.mkdir(parents=True, exist_ok=True)
-    log.save(out / "log.npz")
-    write_summary(out / "summary.json", summary)
+    write_outputs(out, log, summary)
     return summary

@@ -210,38 +210,39 @@ def _node_options(f):
     return f
 
 
-@main.command(epilog=_NODE_EPILOG)
-@_node_options
-def robot(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path,
-          rt_priority: int | None, no_rt: bool, cpu: int | None) -> None:
-    """Run the robot node: the MuJoCo plant and the robot core behind a UDP socket at 1 kHz."""
+def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...],
+              out: Path, rt_priority: int | None, no_rt: bool, cpu: int | None) -> dict:
     from common.shutdown import StopFlag
     from common.udp_endpoint import parse_address
-    from robot_node.runner import run_robot
 
+    if kind == "robot":
+        from robot_node.runner import run_robot as run_node
+    else:
+        from cloud_node.runner import run_cloud as run_node
     sc = _node_scenario(scenario, overrides, duration)
     stop = StopFlag().install()
-    s = run_robot(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
-                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
-                  rt_priority=None if no_rt else (rt_priority or 60), cpu=cpu)
+    return run_node(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
+                    duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
+                    rt_priority=None if no_rt else (rt_priority or _RT_PRIORITY[kind]), cpu=cpu)
+
+
+_RT_PRIORITY = {"robot": 60, "cloud": 55}  # the robot's loop first; the shim runs at 50
+
+
+@main.command(epilog=_NODE_EPILOG)
+@_node_options
+def robot(out: Path, **kwargs) -> None:
+    """Run the robot node: the MuJoCo plant and the robot core behind a UDP socket at 1 kHz."""
+    s = _run_node("robot", out=out, **kwargs)
     click.echo(f"robot: {s['cycles']} cycles, ended by {s['ended']}, success rate "
                f"{s['command_success_rate']['overall']:.3f} -> {out / 'summary.json'}")
 
 
 @main.command(epilog=_NODE_EPILOG)
 @_node_options
-def cloud(scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...], out: Path,
-          rt_priority: int | None, no_rt: bool, cpu: int | None) -> None:
+def cloud(out: Path, **kwargs) -> None:
     """Run the cloud node: the cloud core and its controller behind a UDP socket at 1 kHz."""
-    from cloud_node.runner import run_cloud
-    from common.shutdown import StopFlag
-    from common.udp_endpoint import parse_address
-
-    sc = _node_scenario(scenario, overrides, duration)
-    stop = StopFlag().install()
-    s = run_cloud(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
-                  duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
-                  rt_priority=None if no_rt else (rt_priority or 55), cpu=cpu)
+    s = _run_node("cloud", out=out, **kwargs)
     click.echo(f"cloud: {s['cycles']} cycles, ended by {s['ended']} -> {out / 'summary.json'}")
 
 
