@@ -71,7 +71,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
                     procs[name] = subprocess.Popen(cmds[name], stdout=subprocess.DEVNULL, stderr=err,
                                                    start_new_session=True)
         deadline = time.monotonic() + duration + 60.0  # start-up (model loading) plus a margin
-        for name, p in procs.items():
+        for p in procs.values():
             try:
                 p.wait(timeout=max(1.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:

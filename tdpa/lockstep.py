@@ -12,7 +12,6 @@ import math
 import time
 from typing import Any, Callable
 
-import numpy as np
 
 from cloud_node.core import CloudCore
 from common.config import Scenario
