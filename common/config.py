@@ -66,7 +66,8 @@ class ScenarioSection:
         _positive(self.duration_s, "duration_s")
         _positive(self.ts_s, "ts_s")
         if not 0.0 <= self.evaluation_start_s < self.duration_s:
-            raise ConfigError(f"evaluation_start_s = {self.evaluation_start_s} must lie in [0, duration_s)")
+            raise ConfigError(f"evaluation_start_s = {self.evaluation_start_s} must lie in [0, duration_s = "
+                              f"{self.duration_s}); set scenario.evaluation_start_s for a shorter run")
 
     @property
     def steps(self) -> int:

@@ -179,9 +179,9 @@ def bench(what: str, repeat: int, duration: float, out: Path) -> None:
         click.echo(realtime_bench(duration=duration, out=out))
 
 
-def _node_scenario(scenario: str, overrides: tuple[str, ...], duration: float | None):
-    sets = list(overrides) + ([f"scenario.duration_s={duration!r}"] if duration else [])
-    return load_scenario(scenario, overrides=sets)
+def _node_scenario(scenario: str, overrides: tuple[str, ...]):
+    # a node's run length is --duration; scenario.duration_s (the simulated time) plays no part here
+    return load_scenario(scenario, overrides=list(overrides))
 
 
 _NODE_EPILOG = """\b
@@ -219,7 +219,7 @@ def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | 
         from robot_node.runner import run_robot as run_node
     else:
         from cloud_node.runner import run_cloud as run_node
-    sc = _node_scenario(scenario, overrides, duration)
+    sc = _node_scenario(scenario, overrides)
     stop = StopFlag().install()
     return run_node(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
                     duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,

@@ -79,3 +79,29 @@ def test_channel_releases_in_time_order_and_counts() -> None:
     assert ch.receive(100) == [b"d", b"c", b"a"]
     c = ch.counters
     assert (c.sent, c.delivered, c.lost, c.duplicated) == (4, 4, 1, 1)
+
+
+def test_spec_in_tc_netem_words() -> None:
+    from netem.spec import parse_spec
+
+    assert parse_spec("delay 40ms 2ms loss 3%") == LinkSection(40.0, 2.0, "uniform", 3.0)
+    assert parse_spec("delay 1.5s distribution normal") == LinkSection(1500.0, 0.0, "normal", 0.0)
+    assert parse_spec("loss 0.5 delay 500us") == LinkSection(0.5, 0.0, "uniform", 0.5)
+    assert parse_spec("") == LinkSection()
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("dealy 40ms", "unknown word 'dealy' \\(did you mean 'delay'\\?\\); valid: delay, loss, distribution"),
+    ("delay 40", "'40' is not a time"),
+    ("delay", "'delay' needs a time"),
+    ("loss", "'loss' needs a percentage"),
+    ("loss 120%", "must lie in \\[0, 100\\]"),
+    ("loss x%", "'x%' is not a percentage"),
+    ("delay 4ms distribution pareto", "distribution 'pareto' is not one of uniform, normal"),
+])
+def test_bad_specs_name_the_token(spec: str, message: str) -> None:
+    from common.errors import ConfigError
+    from netem.spec import parse_spec
+
+    with pytest.raises(ConfigError, match=message):
+        parse_spec(spec)
