@@ -33,7 +33,8 @@ VARIANT_SETTINGS: dict[str, dict[str, bool]] = {
 SCHEMES: tuple[str, ...] = tuple(PORT_SCHEMES)
 CONTROLLERS: tuple[str, ...] = ("cartesian_pd", "cartesian_impedance")  # = cloud_node.controllers.REGISTRY (tested)
 DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")
-DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal")
+DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal", "pareto", "paretonormal", "gamma")
+ORDERS: tuple[str, ...] = ("keep", "reorder")
 REFERENCE_KINDS: tuple[str, ...] = ("point", "circle")
 AXES = "xyz"
 
@@ -227,17 +228,21 @@ class TdpaSection:
 @dataclass(frozen=True)
 class LinkSection:
     """One direction of the emulated network: delay_ms [ms], jitter_ms [ms] with a distribution
-    ("uniform": ±jitter, "normal": sigma = jitter), loss_pct [%] random loss."""
+    ("uniform": ±jitter; the others: sigma = jitter, see netem/delay.py), loss_pct [%] random loss;
+    order "keep": packets leave in order (netem with a pfifo child, the default), "reorder": jitter
+    may reorder them (netem's own tfifo)."""
 
     delay_ms: float = 0.0
     jitter_ms: float = 0.0
     distribution: str = "uniform"
     loss_pct: float = 0.0
+    order: str = "keep"
 
     def __post_init__(self) -> None:
         _positive(self.delay_ms, "delay_ms", allow_zero=True)
         _positive(self.jitter_ms, "jitter_ms", allow_zero=True)
         _choice(self.distribution, DISTRIBUTIONS, "distribution")
+        _choice(self.order, ORDERS, "order")
         if not 0.0 <= self.loss_pct <= 100.0:
             raise ConfigError(f"loss_pct = {self.loss_pct} must lie in [0, 100]")
 

@@ -26,14 +26,14 @@ class VirtualChannel:
         self._order = 0  # tie-break: equal release times keep send order
 
     def send(self, now_ns: int, data: bytes) -> None:
-        releases = self.model.transmit(now_ns, len(data))
+        releases = self.model.transmit(now_ns, data)
         c = self.counters
         c.sent += 1
         if not releases:
             c.lost += 1
         c.duplicated += max(0, len(releases) - 1)
-        for t in releases:
-            heapq.heappush(self._heap, (t, self._order, data))
+        for t, copy in releases:
+            heapq.heappush(self._heap, (t, self._order, copy))
             self._order += 1
 
     def receive(self, now_ns: int) -> list[bytes]:

@@ -1,38 +1,117 @@
-"""A link: one direction of the network, composing loss and delay under one seeded generator."""
+"""A link: one direction of the network, composing netem's impairments under one seeded generator.
+
+Per packet, in netem's order: duplication is decided, loss removes one copy, corruption flips one
+bit, reordering sends a packet at once (netem's ``reorder P gap G``), the others are delayed (fixed
+or scheduled base delay plus jitter), serialised at ``rate`` with per-packet overhead, and, in the
+order-keeping mode (netem with a pfifo child, the default), never released before their predecessor.
+Loss removes one copy of a duplicated packet; each remaining copy is corrupted and delayed on its own.
+"""
 
 from __future__ import annotations
 
 import random
 from typing import Protocol
 
+from common.errors import LocalError
 from netem.delay import Delay
 from netem.loss import RandomLoss
+from netem.schedule import DelaySchedule
+
+
+class LossModel(Protocol):
+    def drop(self, rng: random.Random) -> bool: ...
 
 
 class LinkModel(Protocol):
-    """What a channel asks of a model: the release times [ns] of a packet sent at ``now_ns``.
+    """What a channel asks of a model: the (release time [ns], bytes) of each copy of a packet sent at
+    ``now_ns``. An empty list drops it; two or more entries duplicate it."""
 
-    An empty list drops the packet; two or more entries duplicate it.
-    """
+    def transmit(self, now_ns: int, data: bytes) -> list[tuple[int, bytes]]: ...
 
-    def transmit(self, now_ns: int, size: int) -> list[int]: ...
+
+class _Chance:
+    """A netem probability with correlation: the draw blends with the previous one."""
+
+    def __init__(self, pct: float, corr_pct: float = 0.0) -> None:
+        if not (0.0 <= pct <= 100.0 and 0.0 <= corr_pct <= 100.0):
+            raise LocalError(f"probabilities must lie in [0, 100] %, got {pct}, {corr_pct}")
+        self.p, self.rho, self.last = pct / 100.0, corr_pct / 100.0, 0.0
+
+    def __call__(self, rng: random.Random) -> bool:
+        if self.p == 0.0:
+            return False
+        u = rng.random()
+        if self.rho:
+            u = (1.0 - self.rho) * u + self.rho * self.last
+            self.last = u
+        return u < self.p
 
 
 class Link:
-    """Loss, then delay with jitter, seeded by ``seed`` (any int or str) for reproducible runs."""
+    """One direction. rate_bps [bit/s] (0 = unlimited), overhead [bytes] per packet; keep_order:
+    order-keeping FIFO (True) or let jitter reorder (False); schedule: a time-varying base delay,
+    replacing ``delay``'s fixed one (its jitter and distribution still apply)."""
 
-    def __init__(self, delay: Delay, loss: RandomLoss, seed: int | str = 0) -> None:
+    def __init__(self, delay: Delay, loss: LossModel | None = None, seed: int | str = 0, *,
+                 duplicate_pct: float = 0.0, duplicate_corr_pct: float = 0.0, reorder_pct: float = 0.0,
+                 reorder_corr_pct: float = 0.0, reorder_gap: int = 0, corrupt_pct: float = 0.0,
+                 corrupt_corr_pct: float = 0.0, rate_bps: float = 0.0, overhead_bytes: int = 0,
+                 keep_order: bool = True, schedule: DelaySchedule | None = None) -> None:
+        if rate_bps < 0 or overhead_bytes < 0 or reorder_gap < 0:
+            raise LocalError("rate, overhead and reorder gap must be >= 0")
         self.delay = delay
-        self.loss = loss
+        self.loss = loss or RandomLoss(0.0)
         self.rng = random.Random(seed)
+        self.duplicate = _Chance(duplicate_pct, duplicate_corr_pct)
+        self.reorder = _Chance(reorder_pct, reorder_corr_pct)
+        self.reorder_gap = reorder_gap
+        self.corrupt = _Chance(corrupt_pct, corrupt_corr_pct)
+        self.ns_per_byte = 8e9 / rate_bps if rate_bps else 0.0
+        self.overhead = overhead_bytes
+        self.keep_order = keep_order
+        self.schedule = schedule
+        self._last_release = 0
+        self._since_reorder = 0
 
     @classmethod
     def from_config(cls, cfg, seed: int | str) -> "Link":
-        """From a :class:`common.config.LinkSection`."""
-        return cls(Delay(cfg.delay_ms, cfg.jitter_ms, cfg.distribution), RandomLoss(cfg.loss_pct), seed)
+        """From a :class:`common.config.LinkSection` (delay, jitter, distribution, loss, order)."""
+        return cls(Delay(cfg.delay_ms, cfg.jitter_ms, cfg.distribution), RandomLoss(cfg.loss_pct), seed,
+                   keep_order=cfg.order == "keep")
 
-    def transmit(self, now_ns: int, size: int) -> list[int]:
+    def _one(self, now_ns: int, data: bytes) -> tuple[int, bytes] | None:
         rng = self.rng
-        if self.loss.drop(rng):
-            return []
-        return [now_ns + self.delay.sample_ns(rng)]
+        if self.schedule is not None and self.schedule.lost_at(now_ns * 1e-9):
+            return None
+        if self.corrupt(rng) and data:
+            bit = rng.randrange(len(data) * 8)
+            b = bytearray(data)
+            b[bit // 8] ^= 1 << (bit % 8)
+            data = bytes(b)
+        if self.reorder.p and (self.reorder_gap == 0 or self._since_reorder >= self.reorder_gap - 1) \
+                and self.reorder(rng):
+            self._since_reorder = 0
+            return now_ns, data  # sent at once, ahead of the queue
+        self._since_reorder += 1
+        delay = self.delay.sample_ns(rng)
+        if self.schedule is not None:
+            delay += int(round((self.schedule.delay_ms(now_ns * 1e-9) * 1e6) - self.delay.delay_ns))
+            delay = max(0, delay)
+        release = now_ns + delay
+        if self.ns_per_byte:
+            release = max(release, self._last_release) + int((len(data) + self.overhead) * self.ns_per_byte)
+        elif self.keep_order:
+            release = max(release, self._last_release)
+        self._last_release = max(self._last_release, release)
+        return release, data
+
+    def transmit(self, now_ns: int, data: bytes) -> list[tuple[int, bytes]]:
+        copies = 2 if self.duplicate(self.rng) else 1
+        if self.loss.drop(self.rng):
+            copies -= 1
+        out = []
+        for _ in range(copies):
+            got = self._one(now_ns, data)
+            if got is not None:
+                out.append(got)
+        return out

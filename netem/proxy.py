@@ -79,11 +79,11 @@ class UdpShim:
             except OSError:  # e.g. ICMP port unreachable reported on this socket: not data
                 continue
             st.received += 1
-            releases = link.transmit(now, len(data))
+            releases = link.transmit(now, data)
             if not releases:
                 st.dropped += 1
-            for t in releases:
-                heapq.heappush(self._heap, (t, self._order, direction, now, data))
+            for t, copy in releases:
+                heapq.heappush(self._heap, (t, self._order, direction, now, copy))
                 self._order += 1
 
     def _release_due(self, now: int) -> None:

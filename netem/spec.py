@@ -1,69 +1,173 @@
-"""tc-netem's words for one direction of the emulated link, e.g. ``"delay 40ms 2ms loss 3%"``.
+"""tc-netem's words for one direction of the emulated link.
 
-Supported here: ``delay TIME [JITTER] [distribution uniform|normal]`` and ``loss PERCENT``. Times take
-a unit (``s``, ``ms``, ``us``); percentages may carry ``%``. A bad spec raises :class:`ConfigError`
-naming the offending token and the valid words.
+    delay TIME [JITTER [CORR%]] [distribution uniform|normal|pareto|paretonormal|gamma]
+    loss [random] PCT [CORR%] | loss gemodel p [r [1-h [1-k]]] | loss state p13 [p31 [p32 [p23 [p14]]]]
+    duplicate PCT [CORR%]      reorder PCT [CORR%] [gap N]      corrupt PCT [CORR%]
+    rate RATE [OVERHEAD]       order keep|reorder               (ours: netem with/without a pfifo child)
+
+e.g. ``"delay 40ms 4ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% duplicate 0.1% rate 10mbit"``.
+Times take a unit (s, ms, us); RATE takes tc's (bit, kbit, mbit, gbit, bps, kbps, mbps, gbps; bps is
+bytes per second). A bad spec raises :class:`ConfigError` naming the offending token and the valid words.
 """
 
 from __future__ import annotations
 
 import difflib
 import re
+from dataclasses import dataclass, field
 
-from common.config import DISTRIBUTIONS, LinkSection
+from common.config import DISTRIBUTIONS, ORDERS, LinkSection
 from common.errors import ConfigError
+from netem.delay import Delay
+from netem.link import Link
+from netem.loss import GilbertElliott, MarkovLoss, RandomLoss
+from netem.schedule import DelaySchedule
 
-KEYWORDS = ("delay", "loss", "distribution")
-_TIME = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)(s|ms|us|usec|msec|sec)$")
+KEYWORDS = ("delay", "distribution", "loss", "duplicate", "reorder", "gap", "corrupt", "rate", "order")
+LOSS_MODELS = ("random", "gemodel", "state")
+_TIME = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)(s|sec|ms|msec|us|usec)$")
 _UNIT_MS = {"s": 1e3, "sec": 1e3, "ms": 1.0, "msec": 1.0, "us": 1e-3, "usec": 1e-3}
+_RATE = re.compile(r"^(\d+(?:\.\d*)?)(bit|kbit|mbit|gbit|bps|kbps|mbps|gbps)$", re.IGNORECASE)
+_RATE_UNIT = {"bit": 1, "kbit": 1e3, "mbit": 1e6, "gbit": 1e9, "bps": 8, "kbps": 8e3, "mbps": 8e6, "gbps": 8e9}
+_PCT = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)%?$")
 
 
-def _time_ms(token: str, spec: str) -> float:
-    m = _TIME.match(token)
-    if not m:
-        raise ConfigError(f"netem spec '{spec}': '{token}' is not a time; write e.g. 40ms, 1.5s or 500us")
-    return float(m.group(1)) * _UNIT_MS[m.group(2)]
+@dataclass(frozen=True)
+class NetemSpec:
+    """One direction's impairments, as parsed (percentages in %, times in ms, rate in bit/s)."""
+
+    delay_ms: float = 0.0
+    jitter_ms: float = 0.0
+    delay_corr_pct: float = 0.0
+    distribution: str = "uniform"
+    loss_model: str = "random"
+    loss_args: tuple[float, ...] = ()
+    duplicate: tuple[float, float] = (0.0, 0.0)
+    reorder: tuple[float, float] = (0.0, 0.0)
+    reorder_gap: int = 0
+    corrupt: tuple[float, float] = (0.0, 0.0)
+    rate_bps: float = 0.0
+    overhead_bytes: int = 0
+    order: str = "keep"
+    words: str = field(default="", compare=False)
+
+    def link(self, seed: int | str, schedule: DelaySchedule | None = None) -> Link:
+        """The :class:`Link` that applies these impairments."""
+        loss = {"random": lambda a: RandomLoss(*a) if a else RandomLoss(0.0),
+                "gemodel": lambda a: GilbertElliott(*a), "state": lambda a: MarkovLoss(*a)}[self.loss_model]
+        return Link(Delay(self.delay_ms, self.jitter_ms, self.distribution, corr_pct=self.delay_corr_pct),
+                    loss(self.loss_args), seed, duplicate_pct=self.duplicate[0],
+                    duplicate_corr_pct=self.duplicate[1], reorder_pct=self.reorder[0],
+                    reorder_corr_pct=self.reorder[1], reorder_gap=self.reorder_gap, corrupt_pct=self.corrupt[0],
+                    corrupt_corr_pct=self.corrupt[1], rate_bps=self.rate_bps, overhead_bytes=self.overhead_bytes,
+                    keep_order=self.order == "keep", schedule=schedule)
+
+    def section(self) -> LinkSection:
+        """The simple config table's view (delay, jitter, distribution, random loss, order)."""
+        loss = self.loss_args[0] if self.loss_model == "random" and self.loss_args else 0.0
+        return LinkSection(self.delay_ms, self.jitter_ms, self.distribution, loss, self.order)
 
 
-def _percent(token: str, spec: str) -> float:
-    try:
-        value = float(token.rstrip("%"))
-    except ValueError:
-        raise ConfigError(f"netem spec '{spec}': '{token}' is not a percentage; write e.g. 3%") from None
-    if not 0.0 <= value <= 100.0:
-        raise ConfigError(f"netem spec '{spec}': loss {token} must lie in [0, 100] %")
-    return value
+def _bad(spec: str, message: str) -> ConfigError:
+    return ConfigError(f"netem spec '{spec}': {message}")
 
 
-def parse_spec(spec: str) -> LinkSection:
-    """One direction's settings from tc-netem words."""
+def parse_spec(spec: str) -> NetemSpec:
+    """Parse tc-netem words (see the module doc)."""
     tokens = spec.split()
-    delay = jitter = loss = 0.0
-    distribution = "uniform"
+    out: dict = {}
     i = 0
+
+    def peek(j: int) -> str:
+        return tokens[j] if j < len(tokens) else ""
+
+    def pct(j: int, what: str) -> float:
+        m = _PCT.match(peek(j))
+        if not m:
+            raise _bad(spec, f"{what} needs a percentage, e.g. 3%, got '{peek(j) or 'nothing'}'")
+        value = float(m.group(1))
+        if value > 100.0:
+            raise _bad(spec, f"{what} {peek(j)} must lie in [0, 100] %")
+        return value
+
+    def optional_pcts(j: int, most: int) -> tuple[list[float], int]:
+        vals = []
+        while len(vals) < most and _PCT.match(peek(j)) and peek(j) not in KEYWORDS:
+            vals.append(pct(j, "value"))
+            j += 1
+        return vals, j
+
+    def time_ms(j: int, what: str) -> float:
+        m = _TIME.match(peek(j))
+        if not m:
+            raise _bad(spec, f"{what}: '{peek(j) or 'nothing'}' is not a time; write e.g. 40ms, 1.5s or 500us")
+        return float(m.group(1)) * _UNIT_MS[m.group(2)]
+
     while i < len(tokens):
         word = tokens[i]
         if word == "delay":
-            if i + 1 >= len(tokens):
-                raise ConfigError(f"netem spec '{spec}': 'delay' needs a time, e.g. delay 40ms")
-            delay = _time_ms(tokens[i + 1], spec)
+            out["delay_ms"] = time_ms(i + 1, "delay")
             i += 2
-            if i < len(tokens) and _TIME.match(tokens[i]):
-                jitter = _time_ms(tokens[i], spec)
+            if _TIME.match(peek(i)):
+                out["jitter_ms"] = time_ms(i, "jitter")
                 i += 1
-        elif word == "loss":
-            if i + 1 >= len(tokens):
-                raise ConfigError(f"netem spec '{spec}': 'loss' needs a percentage, e.g. loss 3%")
-            loss = _percent(tokens[i + 1], spec)
-            i += 2
+                if _PCT.match(peek(i)):
+                    out["delay_corr_pct"] = pct(i, "delay correlation")
+                    i += 1
         elif word == "distribution":
-            name = tokens[i + 1] if i + 1 < len(tokens) else ""
+            name = peek(i + 1)
             if name not in DISTRIBUTIONS:
-                raise ConfigError(f"netem spec '{spec}': distribution '{name}' is not one of {', '.join(DISTRIBUTIONS)}")
-            distribution = name
+                raise _bad(spec, f"distribution '{name}' is not one of {', '.join(DISTRIBUTIONS)}")
+            out["distribution"] = name
+            i += 2
+        elif word == "loss":
+            model = peek(i + 1)
+            if model in LOSS_MODELS:
+                i += 2
+            else:
+                model = "random"
+                i += 1
+            most = {"random": 2, "gemodel": 4, "state": 5}[model]
+            args, i = optional_pcts(i, most)
+            if not args:
+                hint = difflib.get_close_matches(peek(i), LOSS_MODELS, n=1)
+                extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+                raise _bad(spec, f"loss needs a percentage or a model ({', '.join(LOSS_MODELS)}), "
+                                 f"got '{peek(i) or 'nothing'}'{extra}")
+            out["loss_model"], out["loss_args"] = model, tuple(args)
+        elif word in ("duplicate", "corrupt"):
+            args, i = optional_pcts(i + 1, 2)
+            if not args:
+                raise _bad(spec, f"{word} needs a percentage, e.g. {word} 1%")
+            out[word] = (args[0], args[1] if len(args) > 1 else 0.0)
+        elif word == "reorder":
+            args, i = optional_pcts(i + 1, 2)
+            if not args:
+                raise _bad(spec, "reorder needs a percentage, e.g. reorder 25% 50% gap 5")
+            out["reorder"] = (args[0], args[1] if len(args) > 1 else 0.0)
+            if peek(i) == "gap":
+                if not peek(i + 1).isdigit():
+                    raise _bad(spec, f"gap needs a whole number of packets, got '{peek(i + 1) or 'nothing'}'")
+                out["reorder_gap"] = int(peek(i + 1))
+                i += 2
+        elif word == "rate":
+            m = _RATE.match(peek(i + 1))
+            if not m:
+                raise _bad(spec, f"rate: '{peek(i + 1) or 'nothing'}' is not a rate; write e.g. 10mbit or 100kbps")
+            out["rate_bps"] = float(m.group(1)) * _RATE_UNIT[m.group(2).lower()]
+            i += 2
+            if peek(i).lstrip("-").isdigit():
+                out["overhead_bytes"] = max(0, int(peek(i)))
+                i += 1
+        elif word == "order":
+            if peek(i + 1) not in ORDERS:
+                raise _bad(spec, f"order '{peek(i + 1)}' is not one of {', '.join(ORDERS)}")
+            out["order"] = peek(i + 1)
             i += 2
         else:
             hint = difflib.get_close_matches(word, KEYWORDS, n=1)
             extra = f" (did you mean '{hint[0]}'?)" if hint else ""
-            raise ConfigError(f"netem spec '{spec}': unknown word '{word}'{extra}; valid: {', '.join(KEYWORDS)}")
-    return LinkSection(delay_ms=delay, jitter_ms=jitter, distribution=distribution, loss_pct=loss)
+            raise _bad(spec, f"unknown word '{word}'{extra}; valid: {', '.join(KEYWORDS)}")
+    if out.get("reorder", (0.0,))[0] and not out.get("delay_ms"):
+        raise _bad(spec, "reorder needs a delay to reorder against, e.g. delay 10ms reorder 25%")
+    return NetemSpec(words=spec, **out)

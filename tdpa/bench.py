@@ -111,7 +111,7 @@ def realtime_bench(*, duration: float, out: Path, base_port: int = 47100) -> str
         run = launch(sc, "fr3-circle", [], base=base_port + 10 * i, duration=duration, out=out / f"run{i}",
                      netem=netem)
         nodes = {n: json.loads((out / f"run{i}" / n / "summary.json").read_text()) for n in ("robot", "cloud")}
-        link = parse_spec(netem) if netem else None
+        link = parse_spec(netem).section() if netem else None
         lock_sets = sets + [f"netem.{d}.{k}={getattr(link, k) if link else 0.0!r}" for d in ("up", "down")
                             for k in ("delay_ms", "jitter_ms", "loss_pct")]
         lock = simulate(load_scenario("fr3-circle", overrides=lock_sets)).summary

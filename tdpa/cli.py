@@ -270,15 +270,14 @@ def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up
     from common.shutdown import StopFlag
     from common.summary import write_summary
     from common.udp_endpoint import parse_address
-    from netem.link import Link
     from netem.proxy import SPIN_FIFO_NS, SPIN_NS, UdpShim
     from netem.spec import parse_spec
 
-    up_cfg, down_cfg = parse_spec(up), parse_spec(down)
+    up_spec, down_spec = parse_spec(up), parse_spec(down)
     shim = UdpShim(robot_listen=parse_address(robot_listen, "--robot-listen"),
                    cloud_listen=parse_address(cloud_listen, "--cloud-listen"),
                    to_cloud=parse_address(to_cloud, "--to-cloud"), to_robot=parse_address(to_robot, "--to-robot"),
-                   up=Link.from_config(up_cfg, f"{seed}/up"), down=Link.from_config(down_cfg, f"{seed}/down"))
+                   up=up_spec.link(f"{seed}/up"), down=down_spec.link(f"{seed}/down"))
     stop = StopFlag().install()
     realtime = try_realtime(None if no_rt else 50)
     shim.spin_ns = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else SPIN_NS

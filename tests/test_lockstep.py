@@ -60,7 +60,7 @@ def test_position_drift_method_regulates_too() -> None:
 
 def test_summary_and_log_files(tmp_path) -> None:
     sc = load_scenario("planar-fig5", overrides=["scenario.duration_s=1.0", "netem.up.loss_pct=10",
-                                                "netem.down.jitter_ms=5"], seed=3)
+                                                "netem.down.jitter_ms=5", "netem.down.order=reorder"], seed=3)
     result = simulate(sc, out_dir=tmp_path)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(REQUIRED) <= set(summary)
@@ -80,6 +80,11 @@ def test_summary_and_log_files(tmp_path) -> None:
     np.testing.assert_allclose(log["t"], np.arange(1000) * 1e-3)
     assert summary["beta_max"] == pytest.approx(log["beta"].max())
     assert result.summary["final_error_m"] == pytest.approx(np.linalg.norm(log["x_ref"][-1] - log["x_r"][-1]))
+
+
+def test_order_keeping_link_delivers_nothing_stale() -> None:
+    sc = load_scenario("planar-fig5", overrides=["scenario.duration_s=1.0", "netem.down.jitter_ms=5"])
+    assert simulate(sc).summary["packets"]["down"]["stale"] == 0  # order "keep" is the default
 
 
 def test_deterministic_for_a_seed_and_different_across_seeds() -> None:

@@ -19,7 +19,7 @@ MS = 1_000_000
 
 def test_constant_delay_is_exact() -> None:
     link = Link(Delay(50.0), RandomLoss(0.0), seed=1)
-    assert [link.transmit(t, 10) for t in (0, 7 * MS)] == [[50 * MS], [57 * MS]]
+    assert [link.transmit(t, b"x") for t in (0, 7 * MS)] == [[(50 * MS, b"x")], [(57 * MS, b"x")]]
 
 
 def test_uniform_jitter_stays_in_bounds_and_centres() -> None:
@@ -40,12 +40,12 @@ def test_normal_jitter_has_its_sigma_and_never_goes_negative() -> None:
 def test_loss_rate_and_seeded_determinism() -> None:
     cfg = LinkSection(delay_ms=10.0, jitter_ms=1.0, loss_pct=3.0)
     a, b = Link.from_config(cfg, "7/up"), Link.from_config(cfg, "7/up")
-    runs = [[x.transmit(k * MS, 10) for k in range(20000)] for x in (a, b)]
+    runs = [[x.transmit(k * MS, b"p") for k in range(20000)] for x in (a, b)]
     assert runs[0] == runs[1]
     lost = sum(1 for r in runs[0] if not r) / 20000
     assert lost == pytest.approx(0.03, abs=0.005)
     other = Link.from_config(cfg, "7/down")
-    assert [other.transmit(k * MS, 10) for k in range(200)] != runs[0][:200]
+    assert [other.transmit(k * MS, b"p") for k in range(200)] != runs[0][:200]
 
 
 def test_bad_model_parameters_are_local_errors() -> None:
@@ -64,8 +64,8 @@ class _Script:
         self.offsets = offsets
         self.i = 0
 
-    def transmit(self, now_ns: int, size: int) -> list[int]:
-        out = [now_ns + o for o in self.offsets[self.i]]
+    def transmit(self, now_ns: int, data: bytes) -> list[tuple[int, bytes]]:
+        out = [(now_ns + o, data) for o in self.offsets[self.i]]
         self.i += 1
         return out
 
@@ -84,20 +84,32 @@ def test_channel_releases_in_time_order_and_counts() -> None:
 def test_spec_in_tc_netem_words() -> None:
     from netem.spec import parse_spec
 
-    assert parse_spec("delay 40ms 2ms loss 3%") == LinkSection(40.0, 2.0, "uniform", 3.0)
-    assert parse_spec("delay 1.5s distribution normal") == LinkSection(1500.0, 0.0, "normal", 0.0)
-    assert parse_spec("loss 0.5 delay 500us") == LinkSection(0.5, 0.0, "uniform", 0.5)
-    assert parse_spec("") == LinkSection()
+    assert parse_spec("delay 40ms 2ms loss 3%").section() == LinkSection(40.0, 2.0, "uniform", 3.0)
+    assert parse_spec("delay 1.5s distribution normal").section() == LinkSection(1500.0, 0.0, "normal", 0.0)
+    assert parse_spec("loss 0.5 delay 500us").section() == LinkSection(0.5, 0.0, "uniform", 0.5)
+    assert parse_spec("").section() == LinkSection()
+    full = parse_spec("delay 40ms 4ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% "
+                      "duplicate 0.1% reorder 5% 50% gap 3 corrupt 0.2% rate 10mbit 20 order reorder")
+    assert (full.delay_corr_pct, full.loss_model, full.loss_args) == (25.0, "gemodel", (1.0, 10.0, 70.0, 0.1))
+    assert (full.duplicate, full.reorder, full.reorder_gap, full.corrupt) == ((0.1, 0.0), (5.0, 50.0), 3, (0.2, 0.0))
+    assert (full.rate_bps, full.overhead_bytes, full.order) == (10e6, 20, "reorder")
+    assert parse_spec("loss state 1% 30% 5% 40% 0.5%").loss_args == (1.0, 30.0, 5.0, 40.0, 0.5)
+    assert parse_spec("rate 100kbps").rate_bps == 800e3
 
 
 @pytest.mark.parametrize("spec, message", [
-    ("dealy 40ms", "unknown word 'dealy' \\(did you mean 'delay'\\?\\); valid: delay, loss, distribution"),
+    ("dealy 40ms", "unknown word 'dealy' \\(did you mean 'delay'\\?\\); valid: delay, distribution, loss"),
     ("delay 40", "'40' is not a time"),
-    ("delay", "'delay' needs a time"),
-    ("loss", "'loss' needs a percentage"),
+    ("delay", "'nothing' is not a time"),
+    ("loss", "loss needs a percentage or a model"),
+    ("loss gemodl 1%", "did you mean 'gemodel'"),
     ("loss 120%", "must lie in \\[0, 100\\]"),
-    ("loss x%", "'x%' is not a percentage"),
-    ("delay 4ms distribution pareto", "distribution 'pareto' is not one of uniform, normal"),
+    ("loss x%", "loss needs a percentage or a model"),
+    ("delay 4ms distribution paretto", "distribution 'paretto' is not one of uniform, normal, pareto"),
+    ("rate 10mbits", "is not a rate"),
+    ("reorder 5%", "reorder needs a delay"),
+    ("delay 5ms reorder 5% gap x", "gap needs a whole number"),
+    ("order random", "order 'random' is not one of keep, reorder"),
 ])
 def test_bad_specs_name_the_token(spec: str, message: str) -> None:
     from common.errors import ConfigError

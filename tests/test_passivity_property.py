@@ -30,12 +30,12 @@ class ScriptedLink:
         self.rng = random.Random(seed)
         self.i = 0
 
-    def transmit(self, now_ns: int, size: int) -> list[int]:
+    def transmit(self, now_ns: int, data: bytes) -> list[tuple[int, bytes]]:
         delay, copies = self.script[self.i % len(self.script)]
         self.i += 1
         if self.rng.random() < self.loss:
             return []
-        return [now_ns + (delay + j) * TS_NS for j in range(copies)]
+        return [(now_ns + (delay + j) * TS_NS, data) for j in range(copies)]
 
 
 scripts = st.lists(st.tuples(st.integers(0, 500), st.sampled_from([0, 1, 1, 1, 2])), min_size=1, max_size=40)

@@ -1,0 +1,148 @@
+"""Statistics of the impairment models over 100k seeded packets, against theory."""
+
+from __future__ import annotations
+
+import math
+import random
+import statistics
+from statistics import NormalDist
+
+import numpy as np
+import pytest
+
+from netem.delay import Delay
+from netem.link import Link
+from netem.loss import GilbertElliott, MarkovLoss, RandomLoss
+from netem.schedule import DelaySchedule
+from netem.spec import parse_spec
+
+N = 100_000
+MS = 1e6
+
+
+def _delays(dist: str, **kw) -> np.ndarray:
+    d, rng = Delay(50.0, 10.0, dist, **kw), random.Random(11)
+    return np.array([d.sample_ns(rng) for _ in range(N)]) / MS
+
+
+@pytest.mark.parametrize("dist, sigma", [("uniform", 10.0 / math.sqrt(3)), ("normal", 10.0), ("pareto", 10.0),
+                                         ("paretonormal", 10.0), ("gamma", 10.0)])
+def test_delay_mean_and_sigma(dist: str, sigma: float) -> None:
+    x = _delays(dist)
+    assert x.mean() == pytest.approx(50.0, abs=0.15)
+    assert x.std() == pytest.approx(sigma, rel=0.04)
+
+
+def test_delay_quantiles_match_theory() -> None:
+    probs = np.array([0.01, 0.1, 0.5, 0.9, 0.99])
+    uni = np.quantile(_delays("uniform"), probs)
+    np.testing.assert_allclose(uni, 50.0 + 10.0 * (2 * probs - 1), atol=0.2)
+    nor = np.quantile(_delays("normal"), probs)
+    np.testing.assert_allclose(nor, [50.0 + 10.0 * NormalDist().inv_cdf(p) for p in probs], atol=0.35)
+    mean, std = 1.5, math.sqrt(3.0 / 4.0)  # Pareto(a=3, xm=1)
+    par = np.quantile(_delays("pareto"), probs[:-1])  # the far tail converges slowly
+    np.testing.assert_allclose(par, 50.0 + 10.0 * ((1 - probs[:-1]) ** (-1 / 3) - mean) / std, atol=0.35)
+
+
+def test_gamma_is_right_skewed_as_its_shape_says() -> None:
+    x = _delays("gamma", gamma_shape=4.0)
+    skew = float(np.mean(((x - x.mean()) / x.std()) ** 3))
+    assert skew == pytest.approx(2.0 / math.sqrt(4.0), abs=0.08)  # gamma skewness 2/sqrt(k)
+    assert x.min() >= 50.0 - 2.0 * 10.0 - 1e-9  # the floor: delay - sqrt(k)*jitter
+
+
+def test_delay_correlation_makes_neighbours_alike() -> None:
+    x = _delays("normal", corr_pct=75.0)
+    r = np.corrcoef(x[:-1], x[1:])[0, 1]
+    assert r > 0.6 and _delays("normal").std() > x.std()  # as netem's, it narrows the spread
+
+
+def test_random_loss_rate() -> None:
+    m, rng = RandomLoss(3.0), random.Random(5)
+    assert sum(m.drop(rng) for _ in range(N)) / N == pytest.approx(0.03, abs=0.002)
+
+
+def test_gilbert_elliott_bursts_are_geometric() -> None:
+    p, r = 0.01, 0.25
+    m, rng = GilbertElliott(100 * p, 100 * r), random.Random(6)
+    lost = [m.drop(rng) for _ in range(N * 20)]  # ~20k bursts
+    bursts, run = [], 0
+    for x in lost:
+        if x:
+            run += 1
+        elif run:
+            bursts.append(run)
+            run = 0
+    assert statistics.mean(bursts) == pytest.approx(1 / r, rel=0.05)
+    counts = np.bincount(bursts)[1:6] / len(bursts)
+    np.testing.assert_allclose(counts, [(1 - r) ** (n - 1) * r for n in range(1, 6)], atol=0.01)
+    assert sum(lost) / len(lost) == pytest.approx(p / (p + r), rel=0.06)  # the stationary bad share
+
+
+def test_gilbert_elliott_partial_loss_in_each_state() -> None:
+    m, rng = GilbertElliott(1.0, 10.0, 70.0, 0.1), random.Random(7)
+    rate = sum(m.drop(rng) for _ in range(N * 3)) / (N * 3)
+    pb = 0.01 / (0.01 + 0.10)
+    assert rate == pytest.approx(pb * 0.7 + (1 - pb) * 0.001, rel=0.06)
+
+
+def test_four_state_markov_loss_rate() -> None:
+    p13, p31, p32, p23, p14 = 0.01, 0.3, 0.05, 0.4, 0.005
+    m, rng = MarkovLoss(100 * p13, 100 * p31, 100 * p32, 100 * p23, 100 * p14), random.Random(8)
+    rate = sum(m.drop(rng) for _ in range(N * 3)) / (N * 3)
+    t = np.array([[1 - p13 - p14, 0, p13, p14], [0, 1 - p23, p23, 0], [p31, p32, 1 - p31 - p32, 0], [1, 0, 0, 0]])
+    w, v = np.linalg.eig(t.T)
+    pi = np.real(v[:, np.argmin(np.abs(w - 1))])
+    pi /= pi.sum()
+    assert rate == pytest.approx(pi[2] + pi[3], rel=0.06)
+
+
+def _releases(link: Link, n: int = N) -> list[list[tuple[int, bytes]]]:
+    return [link.transmit(k * 1_000_000, b"\x00" * 100) for k in range(n)]
+
+
+def test_order_keeping_never_reorders_even_with_large_jitter() -> None:
+    out = _releases(parse_spec("delay 40ms 20ms distribution normal").link(1))
+    times = [t for copies in out for t, _ in copies]
+    assert all(b >= a for a, b in zip(times, times[1:]))
+    wild = [t for copies in _releases(parse_spec("delay 40ms 20ms distribution normal order reorder").link(1))
+            for t, _ in copies]
+    assert any(b < a for a, b in zip(wild, wild[1:]))
+
+
+def test_duplicate_reorder_and_corrupt_rates() -> None:
+    out = _releases(parse_spec("delay 10ms duplicate 2% reorder 5% corrupt 1%").link(3))
+    assert sum(len(c) == 2 for c in out) / N == pytest.approx(0.02, abs=0.002)
+    immediate = sum(1 for k, c in enumerate(out) for t, _ in c if t == k * 1_000_000)
+    assert immediate / N == pytest.approx(0.05 * 1.02, abs=0.003)
+    corrupted = sum(1 for c in out for _, d in c if d != b"\x00" * 100)
+    assert corrupted / N == pytest.approx(0.01 * 1.02, abs=0.002)
+    flipped = [bin(int.from_bytes(d, "big")).count("1") for c in out for _, d in c if d != b"\x00" * 100]
+    assert set(flipped) == {1}  # one bit per corrupted packet
+
+
+def test_reorder_gap_sends_at_most_every_gap_th_packet_at_once() -> None:
+    out = _releases(parse_spec("delay 10ms reorder 100% gap 4").link(2), 1000)
+    immediate = [k for k, c in enumerate(out) if c[0][0] == k * 1_000_000]
+    assert np.all(np.diff(immediate) == 4)
+
+
+def test_rate_serialises_with_overhead() -> None:
+    link = parse_spec("rate 8mbit 20").link(0)  # 1 byte per us: 120 bytes take 120 us
+    t = [link.transmit(0, b"\x00" * 100)[0][0] for _ in range(3)]
+    assert t == [120_000, 240_000, 360_000]
+
+
+def test_schedules_and_trace_replay(tmp_path) -> None:
+    sine = DelaySchedule("sine", mean_ms=100.0, amplitude_ms=50.0, period_s=2.0)
+    assert sine.delay_ms(0.5) == pytest.approx(150.0) and sine.delay_ms(1.5) == pytest.approx(50.0)
+    ramp = DelaySchedule("linear", [(0.0, 10.0), (1.0, 30.0)])
+    assert ramp.delay_ms(0.25) == pytest.approx(15.0) and ramp.delay_ms(5.0) == 30.0
+    steps = DelaySchedule("steps", [(0.0, 10.0), (1.0, 30.0), (2.0, 30.0)], repeat=True)  # wraps at 2 s
+    assert steps.delay_ms(0.5) == 10.0 and steps.delay_ms(1.5) == 30.0 and steps.delay_ms(2.5) == 10.0
+    trace = tmp_path / "t.csv"
+    trace.write_text("time_s,delay_ms,lost\n0,20,0\n0.5,80,1\n1.0,40,0\n")
+    tr = DelaySchedule.from_csv(trace)
+    assert tr.delay_ms(0.7) == 80.0 and tr.lost_at(0.7) and not tr.lost_at(1.2)
+    link = Link(Delay(0.0), seed=0, schedule=tr)
+    assert link.transmit(100_000_000, b"x") == [(120_000_000, b"x")] and link.transmit(600_000_000, b"x") == []
