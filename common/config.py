@@ -230,13 +230,19 @@ class LinkSection:
     """One direction of the emulated network: delay_ms [ms], jitter_ms [ms] with a distribution
     ("uniform": ±jitter; the others: sigma = jitter, see netem/delay.py), loss_pct [%] random loss;
     order "keep": packets leave in order (netem with a pfifo child, the default), "reorder": jitter
-    may reorder them (netem's own tfifo)."""
+    may reorder them (netem's own tfifo).
+    spec: tc-netem words for every impairment (netem/spec.py); when given, they replace the fields
+    above. trace_csv: a ``time_s, delay_ms[, lost]`` trace replayed as the base delay (a path relative
+    to the config file), wrapping around when trace_repeat is true."""
 
     delay_ms: float = 0.0
     jitter_ms: float = 0.0
     distribution: str = "uniform"
     loss_pct: float = 0.0
     order: str = "keep"
+    spec: str = ""
+    trace_csv: str = ""
+    trace_repeat: bool = False
 
     def __post_init__(self) -> None:
         _positive(self.delay_ms, "delay_ms", allow_zero=True)

@@ -73,12 +73,6 @@ class Link:
         self._last_release = 0
         self._since_reorder = 0
 
-    @classmethod
-    def from_config(cls, cfg, seed: int | str) -> "Link":
-        """From a :class:`common.config.LinkSection` (delay, jitter, distribution, loss, order)."""
-        return cls(Delay(cfg.delay_ms, cfg.jitter_ms, cfg.distribution), RandomLoss(cfg.loss_pct), seed,
-                   keep_order=cfg.order == "keep")
-
     def _one(self, now_ns: int, data: bytes) -> tuple[int, bytes] | None:
         rng = self.rng
         if self.schedule is not None and self.schedule.lost_at(now_ns * 1e-9):

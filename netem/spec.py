@@ -171,3 +171,19 @@ def parse_spec(spec: str) -> NetemSpec:
     if out.get("reorder", (0.0,))[0] and not out.get("delay_ms"):
         raise _bad(spec, "reorder needs a delay to reorder against, e.g. delay 10ms reorder 25%")
     return NetemSpec(words=spec, **out)
+
+
+def build_link(cfg: LinkSection, seed: int | str, base_dir: str | None = None) -> Link:
+    """The Link of a config table: its ``spec`` words if given, else its simple fields; plus its trace."""
+    from pathlib import Path
+
+    spec = parse_spec(cfg.spec) if cfg.spec else NetemSpec(
+        delay_ms=cfg.delay_ms, jitter_ms=cfg.jitter_ms, distribution=cfg.distribution,
+        loss_args=(cfg.loss_pct,), order=cfg.order)
+    schedule = None
+    if cfg.trace_csv:
+        path = Path(cfg.trace_csv)
+        if not path.is_absolute() and base_dir:
+            path = Path(base_dir) / path
+        schedule = DelaySchedule.from_csv(path, repeat=cfg.trace_repeat)
+    return spec.link(seed, schedule)

@@ -19,7 +19,8 @@ from common.errors import ConfigError
 from common.runlog import RunLog
 from common.summary import PASSIVITY_TOL_J, tracking_summary, write_summary
 from netem.channel import VirtualChannel
-from netem.link import Link, LinkModel
+from netem.link import LinkModel
+from netem.spec import build_link
 from robot_node.core import RobotCore
 from robot_node.plant import MujocoPlant
 
@@ -52,8 +53,9 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     cloud = CloudCore.from_scenario(scenario)
     if cloud.n != plant.n:
         raise ConfigError(f"MuJoCo sees {plant.n} joints, Pinocchio {cloud.n}")
-    up_ch = VirtualChannel(up or Link.from_config(scenario.netem.up, f"{seed}/up"))
-    down_ch = VirtualChannel(down or Link.from_config(scenario.netem.down, f"{seed}/down"))
+    base = str(Path(scenario.source).parent) if scenario.source else None
+    up_ch = VirtualChannel(up or build_link(scenario.netem.up, f"{seed}/up", base))
+    down_ch = VirtualChannel(down or build_link(scenario.netem.down, f"{seed}/down", base))
     steps = sc.steps
     log = RunLog(steps, plant.n)
     a = log.arrays

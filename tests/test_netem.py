@@ -13,6 +13,7 @@ from netem.channel import VirtualChannel
 from netem.delay import Delay
 from netem.link import Link
 from netem.loss import RandomLoss
+from netem.spec import build_link
 
 MS = 1_000_000
 
@@ -39,12 +40,12 @@ def test_normal_jitter_has_its_sigma_and_never_goes_negative() -> None:
 
 def test_loss_rate_and_seeded_determinism() -> None:
     cfg = LinkSection(delay_ms=10.0, jitter_ms=1.0, loss_pct=3.0)
-    a, b = Link.from_config(cfg, "7/up"), Link.from_config(cfg, "7/up")
+    a, b = build_link(cfg, "7/up"), build_link(cfg, "7/up")
     runs = [[x.transmit(k * MS, b"p") for k in range(20000)] for x in (a, b)]
     assert runs[0] == runs[1]
     lost = sum(1 for r in runs[0] if not r) / 20000
     assert lost == pytest.approx(0.03, abs=0.005)
-    other = Link.from_config(cfg, "7/down")
+    other = build_link(cfg, "7/down")
     assert [other.transmit(k * MS, b"p") for k in range(200)] != runs[0][:200]
 
 
@@ -117,3 +118,12 @@ def test_bad_specs_name_the_token(spec: str, message: str) -> None:
 
     with pytest.raises(ConfigError, match=message):
         parse_spec(spec)
+
+
+def test_config_table_takes_spec_words_and_a_trace(tmp_path) -> None:
+    trace = tmp_path / "trace.csv"
+    trace.write_text("0,5\n1,50\n")
+    link = build_link(LinkSection(spec="delay 5ms loss 100%"), 0)
+    assert link.transmit(0, b"x") == []
+    link = build_link(LinkSection(trace_csv="trace.csv"), 0, str(tmp_path))
+    assert link.transmit(1_500_000_000, b"x") == [(1_550_000_000, b"x")]
