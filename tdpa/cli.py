@@ -8,7 +8,7 @@ import sys
 import click
 
 from common.config import VARIANTS, load_scenario, preset_names
-from common.errors import TdpaError
+from common.errors import ConfigError, TdpaError
 
 
 class _Group(click.Group):
@@ -325,3 +325,85 @@ def run(scenario: str, duration: float, netem_spec: str | None, base_port: int, 
     out = out or Path("runs") / f"{sc.scenario.name}-real"
     summary = launch(sc, scenario, list(overrides), base=base_port, duration=duration, out=out, netem=netem_spec)
     click.echo(run_report(out, summary))
+
+
+@main.group(epilog="""\b
+Examples:
+  tdpa tc apply --dev lo --dport 47000 --dport 47001 "delay 40ms 2ms loss 3%" --dry-run
+  tdpa tc change --dev lo "delay 80ms 4ms loss 3%"
+  tdpa tc show --dev lo
+  tdpa tc clear --dev lo""")
+def tc() -> None:
+    """The Linux tc-netem backend: the same SPEC, applied by the kernel to our UDP ports only."""
+
+
+def _tc_root(dry_run: bool) -> str:
+    from netem.tc import detect_support
+
+    ok, what, root = detect_support()
+    if ok:
+        return root
+    if dry_run:
+        click.echo(f"# netem not usable here ({what}); commands for a prio root:", err=True)
+        return "prio"
+    raise ConfigError(f"tc backend unavailable: {what}")
+
+
+def _tc_run(cmds: list[list[str]], dry_run: bool) -> None:
+    from netem.tc import run_commands
+
+    if dry_run:
+        for c in cmds:
+            click.echo(" ".join(c))
+        return
+    for out in run_commands(cmds):
+        if out.strip():
+            click.echo(out.rstrip())
+
+
+@tc.command("apply")
+@click.option("--dev", required=True, help="Network device, e.g. lo or eth0.")
+@click.option("--dport", "dports", multiple=True, type=click.IntRange(1, 65535), required=True,
+              help="A UDP destination port to impair (repeatable).")
+@click.option("--ingress", "ingress_spec", default=None, metavar="SPEC",
+              help="On a real NIC: the incoming direction's SPEC (default: the same).")
+@click.option("--dry-run", is_flag=True, help="Print the commands instead of running them.")
+@click.argument("spec")
+def tc_apply(dev: str, dports: tuple[int, ...], ingress_spec: str | None, dry_run: bool, spec: str) -> None:
+    """Impair DEV's traffic to the given UDP ports with SPEC (tc-netem words)."""
+    from netem.tc import apply_commands
+
+    _tc_run(apply_commands(dev, spec, list(dports), root=_tc_root(dry_run), ingress_words=ingress_spec), dry_run)
+
+
+@tc.command("change")
+@click.option("--dev", required=True)
+@click.option("--dry-run", is_flag=True)
+@click.argument("spec")
+def tc_change(dev: str, dry_run: bool, spec: str) -> None:
+    """Change the applied impairment in place (tc qdisc change)."""
+    from netem.tc import change_commands
+
+    _tc_run(change_commands(dev, spec, root=_tc_root(dry_run)), dry_run)
+
+
+@tc.command("clear")
+@click.option("--dev", required=True)
+@click.option("--dry-run", is_flag=True)
+def tc_clear(dev: str, dry_run: bool) -> None:
+    """Remove everything tdpa tc apply added on DEV."""
+    from netem.tc import clear_commands, run_commands
+
+    if dry_run:
+        _tc_run(clear_commands(dev), True)
+    else:
+        run_commands(clear_commands(dev), ignore_errors=True)
+
+
+@tc.command("show")
+@click.option("--dev", required=True)
+def tc_show(dev: str) -> None:
+    """Show DEV's qdiscs (with statistics) and filters."""
+    from netem.tc import show_commands
+
+    _tc_run(show_commands(dev), False)

@@ -1,0 +1,150 @@
+"""The Linux tc backend: the same spec applied by the kernel's netem to our UDP ports only.
+
+Layout on ``dev``: a root ``prio`` (4 bands) or ``htb`` qdisc, whichever the kernel has; netem on the
+impaired band or class; a pfifo child under netem when order is kept; one u32 filter per destination
+port. On a real NIC (not ``lo``) the ingress direction goes through an ifb device with the same
+layout. Commands are generated as lists (tested), shown with ``--dry-run`` and applied one by one.
+Support is detected by trying netem in a throwaway network namespace.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+
+from common.errors import ConfigError, LocalError
+from netem.spec import NetemSpec, parse_spec
+
+ROOTS: tuple[str, ...] = ("prio", "htb")
+TC_DISTRIBUTIONS = ("uniform", "normal", "pareto", "paretonormal")
+IFB = "ifb-tdpa"
+
+
+def netem_args(spec: NetemSpec) -> list[str]:
+    """tc-netem's arguments for a spec (the ``order`` word becomes the pfifo child instead)."""
+    if spec.distribution not in TC_DISTRIBUTIONS:
+        raise ConfigError(f"distribution '{spec.distribution}' has no tc table; tc netem has "
+                          f"{', '.join(TC_DISTRIBUTIONS)} (gamma is ours: use the shim)")
+    args: list[str] = []
+    if spec.delay_ms or spec.jitter_ms:
+        args += ["delay", f"{spec.delay_ms:g}ms"]
+        if spec.jitter_ms:
+            args += [f"{spec.jitter_ms:g}ms"]
+            if spec.delay_corr_pct:
+                args += [f"{spec.delay_corr_pct:g}%"]
+            if spec.distribution != "uniform":
+                args += ["distribution", spec.distribution]
+    if spec.loss_args:
+        args += ["loss"] + ([] if spec.loss_model == "random" else [spec.loss_model])
+        args += [f"{a:g}%" for a in spec.loss_args]
+    for word, (pct, corr) in (("duplicate", spec.duplicate), ("corrupt", spec.corrupt)):
+        if pct:
+            args += [word, f"{pct:g}%"] + ([f"{corr:g}%"] if corr else [])
+    if spec.reorder[0]:
+        args += ["reorder", f"{spec.reorder[0]:g}%"] + ([f"{spec.reorder[1]:g}%"] if spec.reorder[1] else [])
+        if spec.reorder_gap:
+            args += ["gap", str(spec.reorder_gap)]
+    if spec.rate_bps:
+        args += ["rate", f"{int(round(spec.rate_bps))}bit"] + ([str(spec.overhead_bytes)] if spec.overhead_bytes else [])
+    return args or ["delay", "0ms"]
+
+
+def _impair(dev: str, root: str, spec: NetemSpec, ports: list[int], *, verb: str = "add") -> list[list[str]]:
+    """The commands that build (or, verb "change", retune) the impairment on ``dev``'s egress."""
+    band, netem_handle = ("1:4", "40:") if root == "prio" else ("1:2", "20:")
+    netem = ["tc", "qdisc", verb, "dev", dev, "parent", band, "handle", netem_handle, "netem", *netem_args(spec)]
+    if verb == "change":
+        return [netem]
+    if root == "prio":
+        cmds = [["tc", "qdisc", "add", "dev", dev, "root", "handle", "1:", "prio", "bands", "4",
+                 "priomap", *["1", "2", "2", "2", "1", "2", "0", "0", "1", "1", "1", "1", "1", "1", "1", "1"]]]
+    else:
+        cmds = [["tc", "qdisc", "add", "dev", dev, "root", "handle", "1:", "htb", "default", "1"],
+                ["tc", "class", "add", "dev", dev, "parent", "1:", "classid", "1:1", "htb", "rate", "100gbit"],
+                ["tc", "class", "add", "dev", dev, "parent", "1:", "classid", "1:2", "htb", "rate", "100gbit"]]
+    cmds.append(netem)
+    if spec.order == "keep":
+        cmds.append(["tc", "qdisc", "add", "dev", dev, "parent", f"{netem_handle}1", "handle",
+                     f"{netem_handle[:-1]}0:", "pfifo", "limit", "10000"])
+    for port in ports:
+        cmds.append(["tc", "filter", "add", "dev", dev, "parent", "1:", "protocol", "ip", "prio", "1", "u32",
+                     "match", "ip", "protocol", "17", "0xff", "match", "ip", "dport", str(port), "0xffff",
+                     "flowid", band])
+    return cmds
+
+
+def apply_commands(dev: str, spec_words: str, ports: list[int], *, root: str = "prio",
+                   ingress_words: str | None = None) -> list[list[str]]:
+    """Everything ``tdpa tc apply`` runs. On ``lo`` egress sees both directions; elsewhere the ingress
+    (packets to our ports arriving on ``dev``) is redirected through an ifb device and impaired there."""
+    if root not in ROOTS:
+        raise LocalError(f"root qdisc {root!r} is not one of {ROOTS}")
+    if not ports:
+        raise ConfigError("give at least one --dport: only our UDP ports are impaired")
+    cmds = _impair(dev, root, parse_spec(spec_words), ports)
+    if dev != "lo":
+        cmds += [["ip", "link", "add", IFB, "type", "ifb"], ["ip", "link", "set", IFB, "up"],
+                 ["tc", "qdisc", "add", "dev", dev, "handle", "ffff:", "ingress"]]
+        for port in ports:
+            cmds.append(["tc", "filter", "add", "dev", dev, "parent", "ffff:", "protocol", "ip", "u32",
+                         "match", "ip", "protocol", "17", "0xff", "match", "ip", "dport", str(port), "0xffff",
+                         "action", "mirred", "egress", "redirect", "dev", IFB])
+        cmds += _impair(IFB, root, parse_spec(ingress_words or spec_words), ports)
+    return cmds
+
+
+def change_commands(dev: str, spec_words: str, *, root: str = "prio") -> list[list[str]]:
+    """``tc qdisc change`` of the netem qdisc: new settings, no interruption."""
+    return _impair(dev, root, parse_spec(spec_words), [], verb="change")
+
+
+def clear_commands(dev: str) -> list[list[str]]:
+    cmds = [["tc", "qdisc", "del", "dev", dev, "root"]]
+    if dev != "lo":
+        cmds += [["tc", "qdisc", "del", "dev", dev, "ingress"], ["ip", "link", "del", IFB]]
+    return cmds
+
+
+def show_commands(dev: str) -> list[list[str]]:
+    return [["tc", "-s", "qdisc", "show", "dev", dev], ["tc", "filter", "show", "dev", dev]]
+
+
+def run_commands(cmds: list[list[str]], *, netns: str | None = None, ignore_errors: bool = False) -> list[str]:
+    """Run each command (in ``netns`` if given); raise ConfigError with tc's own message on failure."""
+    outputs = []
+    for cmd in cmds:
+        full = (["ip", "netns", "exec", netns] if netns else []) + cmd
+        res = subprocess.run(full, capture_output=True, text=True)
+        if res.returncode and not ignore_errors:
+            raise ConfigError(f"'{' '.join(cmd)}' failed: {res.stderr.strip() or res.stdout.strip()}")
+        outputs.append(res.stdout)
+    return outputs
+
+
+def detect_support() -> tuple[bool, str, str | None]:
+    """(netem usable, what is missing or found, the root qdisc to use), tried in a throwaway namespace."""
+    if not shutil.which("tc") or not shutil.which("ip"):
+        return False, "iproute2 (tc, ip) is not installed", None
+    if os.geteuid() != 0:
+        return False, "tc needs root (CAP_NET_ADMIN)", None
+    ns = f"tdpa-probe-{os.getpid()}"
+    add = subprocess.run(["ip", "netns", "add", ns], capture_output=True, text=True)
+    if add.returncode:
+        return False, f"cannot create a network namespace: {add.stderr.strip()}", None
+    try:
+        def works(cmd: list[str]) -> tuple[bool, str]:
+            r = subprocess.run(["ip", "netns", "exec", ns, "tc", "qdisc", "add", "dev", "lo", *cmd],
+                               capture_output=True, text=True)
+            subprocess.run(["ip", "netns", "exec", ns, "tc", "qdisc", "del", "dev", "lo", "root"],
+                           capture_output=True)
+            return r.returncode == 0, r.stderr.strip()
+        ok, err = works(["root", "netem", "delay", "1ms"])
+        if not ok:
+            return False, f"the kernel has no sch_netem ({err}); use the userspace shim (tdpa netem)", None
+        root = next((q for q in ROOTS if works(["root", "handle", "1:", q])[0]), None)
+        if root is None:
+            return False, "the kernel has netem but neither prio nor htb for per-port filtering", None
+        return True, f"netem and {root} available", root
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)

@@ -1,0 +1,88 @@
+"""The tc backend: the exact commands, the support probe, and (where the kernel has netem) a real run."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from common.errors import ConfigError
+from netem.tc import apply_commands, change_commands, clear_commands, detect_support, netem_args, run_commands
+from netem.spec import parse_spec
+
+SPEC = "delay 40ms 2ms loss 3%"
+
+
+def _lines(cmds: list[list[str]]) -> list[str]:
+    return [" ".join(c) for c in cmds]
+
+
+def test_loopback_with_htb_filters_our_ports_and_keeps_order() -> None:
+    assert _lines(apply_commands("lo", SPEC, [47000, 47001], root="htb")) == [
+        "tc qdisc add dev lo root handle 1: htb default 1",
+        "tc class add dev lo parent 1: classid 1:1 htb rate 100gbit",
+        "tc class add dev lo parent 1: classid 1:2 htb rate 100gbit",
+        "tc qdisc add dev lo parent 1:2 handle 20: netem delay 40ms 2ms loss 3%",
+        "tc qdisc add dev lo parent 20:1 handle 200: pfifo limit 10000",
+        "tc filter add dev lo parent 1: protocol ip prio 1 u32 match ip protocol 17 0xff match ip dport 47000 0xffff flowid 1:2",
+        "tc filter add dev lo parent 1: protocol ip prio 1 u32 match ip protocol 17 0xff match ip dport 47001 0xffff flowid 1:2",
+    ]
+
+
+def test_prio_root_and_a_real_nic_with_ifb_for_ingress() -> None:
+    lines = _lines(apply_commands("eth0", SPEC + " order reorder", [47000], root="prio",
+                                  ingress_words="delay 10ms"))
+    assert lines[0].startswith("tc qdisc add dev eth0 root handle 1: prio bands 4 priomap")
+    assert "tc qdisc add dev eth0 parent 1:4 handle 40: netem delay 40ms 2ms loss 3%" in lines
+    assert not any("pfifo" in line and "dev eth0" in line for line in lines)  # order reorder: netem's tfifo
+    assert any("pfifo" in line and "dev ifb-tdpa" in line for line in lines)  # the ingress spec keeps order
+    assert "ip link add ifb-tdpa type ifb" in lines and "tc qdisc add dev eth0 handle ffff: ingress" in lines
+    assert any("action mirred egress redirect dev ifb-tdpa" in line and "dport 47000" in line for line in lines)
+    assert "tc qdisc add dev ifb-tdpa parent 1:4 handle 40: netem delay 10ms" in lines
+
+
+def test_every_spec_word_maps_to_tc() -> None:
+    spec = parse_spec("delay 40ms 4ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% "
+                      "duplicate 0.1% reorder 5% 50% gap 3 corrupt 0.2% 10% rate 10mbit 20")
+    assert " ".join(netem_args(spec)) == ("delay 40ms 4ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% "
+                                          "duplicate 0.1% corrupt 0.2% 10% reorder 5% 50% gap 3 rate 10000000bit 20")
+    assert netem_args(parse_spec("loss state 1% 30%")) == ["loss", "state", "1%", "30%"]
+    with pytest.raises(ConfigError, match="gamma.*has no tc table"):
+        netem_args(parse_spec("delay 4ms 1ms distribution gamma"))
+
+
+def test_change_clear_and_no_ports() -> None:
+    assert _lines(change_commands("lo", "delay 80ms", root="htb")) == [
+        "tc qdisc change dev lo parent 1:2 handle 20: netem delay 80ms"]
+    assert _lines(clear_commands("lo")) == ["tc qdisc del dev lo root"]
+    assert _lines(clear_commands("eth0"))[1:] == ["tc qdisc del dev eth0 ingress", "ip link del ifb-tdpa"]
+    with pytest.raises(ConfigError, match="--dport"):
+        apply_commands("lo", SPEC, [])
+
+
+def test_support_probe_says_what_is_missing() -> None:
+    ok, what, root = detect_support()
+    assert isinstance(ok, bool) and what
+    assert (root in ("prio", "htb")) if ok else (root is None and ("netem" in what or "root" in what
+                                                                    or "namespace" in what or "iproute2" in what))
+
+
+@pytest.mark.netem_kernel
+def test_kernel_netem_delays_our_port_in_a_namespace() -> None:
+    ok, what, root = detect_support()
+    if not ok:
+        pytest.skip(f"kernel netem unavailable: {what}")
+    ns = "tdpa-kernel-test"
+    subprocess.run(["ip", "netns", "add", ns], check=True)
+    try:
+        run_commands([["ip", "link", "set", "lo", "up"]], netns=ns)
+        run_commands(apply_commands("lo", "delay 20ms", [47900], root=root), netns=ns)
+        probe = ("import socket,time;a=socket.socket(2,2);a.bind(('127.0.0.1',47900));"
+                 "b=socket.socket(2,2);t=time.monotonic();b.sendto(b'x',('127.0.0.1',47900));a.recv(9);"
+                 "print(time.monotonic()-t)")
+        out = subprocess.run(["ip", "netns", "exec", ns, sys.executable, "-c", probe], capture_output=True,
+                             text=True, check=True, timeout=10)
+        assert 0.019 < float(out.stdout) < 0.1
+    finally:
+        subprocess.run(["ip", "netns", "del", ns])
