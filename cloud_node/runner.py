@@ -31,7 +31,7 @@ from common.scheduler import FixedRateScheduler
 from common.udp_endpoint import UdpEndpoint
 
 DEFAULT_CAPACITY_S = 600.0
-LEAD_NS = 300_000  # wake this long after a state packet arrives
+LEAD_NS = 150_000  # wake this long after a state packet arrives (more than the spin, so that select sees it)
 PLL_GAIN = 0.05
 
 

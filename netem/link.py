@@ -72,6 +72,7 @@ class Link:
         self.schedule = schedule
         self._last_release = 0
         self._since_reorder = 0
+        self.counts = {"duplicated": 0, "reordered": 0, "corrupted": 0}
 
     def _one(self, now_ns: int, data: bytes) -> tuple[int, bytes] | None:
         rng = self.rng
@@ -82,9 +83,11 @@ class Link:
             b = bytearray(data)
             b[bit // 8] ^= 1 << (bit % 8)
             data = bytes(b)
+            self.counts["corrupted"] += 1
         if self.reorder.p and (self.reorder_gap == 0 or self._since_reorder >= self.reorder_gap - 1) \
                 and self.reorder(rng):
             self._since_reorder = 0
+            self.counts["reordered"] += 1
             return now_ns, data  # sent at once, ahead of the queue
         self._since_reorder += 1
         delay = self.delay.sample_ns(rng)
@@ -101,6 +104,7 @@ class Link:
 
     def transmit(self, now_ns: int, data: bytes) -> list[tuple[int, bytes]]:
         copies = 2 if self.duplicate(self.rng) else 1
+        self.counts["duplicated"] += copies - 1
         if self.loss.drop(self.rng):
             copies -= 1
         out = []

@@ -11,6 +11,7 @@ thin real-time shell around them.
 from __future__ import annotations
 
 import heapq
+import json
 import select
 import socket
 import time
@@ -19,7 +20,9 @@ from typing import Callable
 
 import numpy as np
 
+from common.errors import ConfigError
 from netem.link import Link
+from netem.spec import parse_spec
 
 SPIN_NS = 150_000  # spin this long before a release instead of trusting select's timeout
 SPIN_FIFO_NS = 50_000  # under SCHED_FIFO select wakes within tens of us: spin less, leave the CPUs to the nodes
@@ -49,9 +52,15 @@ class UdpShim:
     """robot_listen/cloud_listen: (host, port) to bind; to_cloud/to_robot: where to forward."""
 
     def __init__(self, *, robot_listen: tuple[str, int], cloud_listen: tuple[str, int],
-                 to_cloud: tuple[str, int], to_robot: tuple[str, int], up: Link, down: Link) -> None:
+                 to_cloud: tuple[str, int], to_robot: tuple[str, int], up: Link, down: Link,
+                 control: tuple[str, int] | None = None, seed: int = 0, specs: dict | None = None) -> None:
         self.robot_sock = self._bind(robot_listen)
         self.cloud_sock = self._bind(cloud_listen)
+        self.control_sock = self._bind(control) if control else None
+        self.seed = seed
+        self.specs = dict(specs or {})
+        self.changes = 0
+        self._retired: dict[str, dict[str, int]] = {"up": {}, "down": {}}
         self.to_cloud, self.to_robot = to_cloud, to_robot
         self.up, self.down = up, down
         self.stats = {"up": DirectionStats(), "down": DirectionStats()}
@@ -59,6 +68,7 @@ class UdpShim:
         self._order = 0
         self.spin_ns = SPIN_NS
         self._direction = {self.robot_sock: "up", self.cloud_sock: "down"}
+        self._readable = [self.robot_sock, self.cloud_sock] + ([self.control_sock] if self.control_sock else [])
 
     @staticmethod
     def _bind(addr: tuple[str, int]) -> socket.socket:
@@ -108,19 +118,61 @@ class UdpShim:
             now = clock()
             wait_ns = (self._heap[0][0] - now) if self._heap else 10_000_000
             if wait_ns > self.spin_ns:
-                ready, _, _ = select.select(list(self._direction), [], [],
-                                            min(wait_ns - self.spin_ns, 10_000_000) / 1e9)
+                ready, _, _ = select.select(self._readable, [], [], min(wait_ns - self.spin_ns, 10_000_000) / 1e9)
                 for sock in ready:
-                    self._drain(self._direction[sock], clock())
+                    if sock is self.control_sock:
+                        self._control()
+                    else:
+                        self._drain(self._direction[sock], clock())
             else:
                 self._drain("up", now)
                 self._drain("down", now)
             self._release_due(clock())
 
     def close(self) -> None:
+        if self.control_sock:
+            self.control_sock.close()
         self.robot_sock.close()
         self.cloud_sock.close()
 
+    def set_link(self, direction: str, link: Link) -> None:
+        """Replace a direction's impairment while running (as ``tc qdisc change``); queued packets keep
+        their release times, so the order of what is in flight is untouched."""
+        old = self.up if direction == "up" else self.down
+        for k, v in old.counts.items():
+            self._retired[direction][k] = self._retired[direction].get(k, 0) + v
+        link._last_release = old._last_release
+        if direction == "up":
+            self.up = link
+        else:
+            self.down = link
+        self.changes += 1
+
+    def _control(self) -> None:
+        """Apply ``{"up": SPEC, "down": SPEC}`` datagrams from the control socket; reply ok or the error."""
+        while True:
+            try:
+                data, addr = self.control_sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            try:
+                request = json.loads(data)
+                if not isinstance(request, dict) or not set(request) <= {"up", "down"} or not request:
+                    raise ValueError('send {"up": SPEC} and/or {"down": SPEC}')
+                links = {d: parse_spec(str(w)).link(f"{self.seed}/{d}/{self.changes}") for d, w in request.items()}
+                for d, link in links.items():
+                    self.set_link(d, link)
+                    self.specs[d] = str(request[d])
+                reply = {"ok": True, "specs": self.specs}
+            except (ValueError, ConfigError) as exc:
+                reply = {"ok": False, "error": str(exc)}
+            self.control_sock.sendto(json.dumps(reply).encode(), addr)
+
     def summary(self) -> dict:
-        return {"up": self.stats["up"].summary(), "down": self.stats["down"].summary(),
-                "in_flight": len(self._heap)}
+        out = {"in_flight": len(self._heap), "changes": self.changes, "specs": self.specs}
+        for d, link in (("up", self.up), ("down", self.down)):
+            counts = {k: v + self._retired[d].get(k, 0) for k, v in link.counts.items()}
+            out[d] = {**self.stats[d].summary(), **counts}
+        return out

@@ -246,24 +246,31 @@ def cloud(out: Path, **kwargs) -> None:
     click.echo(f"cloud: {s['cycles']} cycles, ended by {s['ended']} -> {out / 'summary.json'}")
 
 
-@main.command(epilog="""\b
-Example (the shim between a robot on :47000 and a cloud on :47001):
+@main.group(invoke_without_command=True, epilog="""\b
+Examples (the shim between a robot on :47000 and a cloud on :47001):
   tdpa netem --robot-listen 127.0.0.1:47002 --to-cloud 127.0.0.1:47001 \\
              --cloud-listen 127.0.0.1:47003 --to-robot 127.0.0.1:47000 \\
-             --up "delay 40ms 2ms loss 3%" --down "delay 40ms 2ms loss 3%" --duration 20 --out runs/n""")
-@click.option("--robot-listen", required=True, metavar="HOST:PORT", help="Where the robot sends to.")
-@click.option("--to-cloud", required=True, metavar="HOST:PORT", help="The cloud's address.")
-@click.option("--cloud-listen", required=True, metavar="HOST:PORT", help="Where the cloud sends to.")
-@click.option("--to-robot", required=True, metavar="HOST:PORT", help="The robot's address.")
+             --up "delay 40ms 2ms loss 3%" --down "delay 40ms 2ms loss 3%" \\
+             --control 127.0.0.1:47004 --duration 20 --out runs/n
+  tdpa netem set --control 127.0.0.1:47004 --up 'delay 80ms 4ms loss gemodel 1% 10%'""")
+@click.option("--robot-listen", metavar="HOST:PORT", help="Where the robot sends to.")
+@click.option("--to-cloud", metavar="HOST:PORT", help="The cloud's address.")
+@click.option("--cloud-listen", metavar="HOST:PORT", help="Where the cloud sends to.")
+@click.option("--to-robot", metavar="HOST:PORT", help="The robot's address.")
 @click.option("--up", default="", metavar="SPEC", help='robot->cloud impairment in tc-netem words, e.g. "delay 40ms 2ms loss 3%".')
 @click.option("--down", default="", metavar="SPEC", help="cloud->robot impairment.")
+@click.option("--control", default=None, metavar="HOST:PORT", help="Listen here for `tdpa netem set` changes.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None, help="Seconds (default: until stopped).")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None)
 @click.option("--no-rt", is_flag=True, help="Stay SCHED_OTHER (default: SCHED_FIFO 50 where permitted).")
-def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up: str, down: str, seed: int,
-          duration: float | None, out: Path, no_rt: bool) -> None:
-    """Run the userspace netem shim: a UDP proxy that delays, jitters and drops each direction."""
+@click.pass_context
+def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cloud_listen: str | None,
+          to_robot: str | None, up: str, down: str, control: str | None, seed: int, duration: float | None,
+          out: Path | None, no_rt: bool) -> None:
+    """Run the userspace netem shim: a UDP proxy that impairs each direction (see `tdpa netem set`)."""
+    if ctx.invoked_subcommand is not None:
+        return
     import time as _time
 
     from common.realtime import try_realtime
@@ -273,11 +280,17 @@ def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up
     from netem.proxy import SPIN_FIFO_NS, SPIN_NS, UdpShim
     from netem.spec import parse_spec
 
+    missing = [n for n, v in (("--robot-listen", robot_listen), ("--to-cloud", to_cloud), ("--cloud-listen",
+               cloud_listen), ("--to-robot", to_robot), ("--out", out)) if not v]
+    if missing:
+        raise click.UsageError(f"missing {', '.join(missing)} (or use a subcommand: set)")
     up_spec, down_spec = parse_spec(up), parse_spec(down)
     shim = UdpShim(robot_listen=parse_address(robot_listen, "--robot-listen"),
                    cloud_listen=parse_address(cloud_listen, "--cloud-listen"),
                    to_cloud=parse_address(to_cloud, "--to-cloud"), to_robot=parse_address(to_robot, "--to-robot"),
-                   up=up_spec.link(f"{seed}/up"), down=down_spec.link(f"{seed}/down"))
+                   up=up_spec.link(f"{seed}/up"), down=down_spec.link(f"{seed}/down"),
+                   control=parse_address(control, "--control") if control else None, seed=seed,
+                   specs={"up": up, "down": down})
     stop = StopFlag().install()
     realtime = try_realtime(None if no_rt else 50)
     shim.spin_ns = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else SPIN_NS
@@ -294,6 +307,35 @@ def netem(robot_listen: str, to_cloud: str, cloud_listen: str, to_robot: str, up
                f"{summary['down']['out']} out -> {out / 'summary.json'}")
 
 
+@netem.command("set")
+@click.option("--control", required=True, metavar="HOST:PORT", help="The running shim's --control address.")
+@click.option("--up", default=None, metavar="SPEC", help="New robot->cloud impairment.")
+@click.option("--down", default=None, metavar="SPEC", help="New cloud->robot impairment.")
+def netem_set(control: str, up: str | None, down: str | None) -> None:
+    """Change a running shim's impairment, as `tc qdisc change` does."""
+    import json
+    import socket
+
+    from common.udp_endpoint import parse_address
+    from netem.spec import parse_spec
+
+    request = {d: w for d, w in (("up", up), ("down", down)) if w is not None}
+    if not request:
+        raise click.UsageError("give --up and/or --down")
+    for w in request.values():
+        parse_spec(w)  # a bad spec fails here, with the token named
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.settimeout(2.0)
+        sock.sendto(json.dumps(request).encode(), parse_address(control, "--control"))
+        try:
+            reply = json.loads(sock.recv(65535))
+        except (TimeoutError, OSError):
+            raise ConfigError(f"no shim answered on {control} within 2 s") from None
+    if not reply.get("ok"):
+        raise ConfigError(f"the shim refused: {reply.get('error')}")
+    click.echo(f"netem: now up '{reply['specs'].get('up', '')}', down '{reply['specs'].get('down', '')}'")
+
+
 @main.command(epilog="""\b
 Examples:
   tdpa run fr3-circle --duration 20 --netem "delay 40ms 2ms loss 3%"
@@ -302,13 +344,16 @@ Examples:
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=20.0, show_default=True)
 @click.option("--netem", "netem_spec", default=None, metavar="SPEC",
               help='Put the shim in between, the same tc-netem words in each direction, e.g. "delay 40ms 2ms loss 3%".')
+@click.option("--delay-backend", type=click.Choice(["shim", "tc"]), default="shim", show_default=True,
+              help="Who applies --netem: the userspace shim process, or the kernel's tc netem on lo "
+                   "(filtered to the nodes' ports, removed on exit).")
 @click.option("--base-port", type=click.IntRange(1, 65532), default=47000, show_default=True,
               help="robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key in every node.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/SCENARIO-real); robot/, cloud/, netem/ below it.")
-def run(scenario: str, duration: float, netem_spec: str | None, base_port: int, overrides: tuple[str, ...],
-        out: Path | None) -> None:
+def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: str, base_port: int,
+        overrides: tuple[str, ...], out: Path | None) -> None:
     """Launch the robot node, the cloud node and optionally the netem shim as OS processes on loopback.
 
     Waits for them, merges their logs and prints one report; Ctrl-C or SIGTERM stops all of them
@@ -323,7 +368,8 @@ def run(scenario: str, duration: float, netem_spec: str | None, base_port: int, 
     if netem_spec:
         parse_spec(netem_spec)
     out = out or Path("runs") / f"{sc.scenario.name}-real"
-    summary = launch(sc, scenario, list(overrides), base=base_port, duration=duration, out=out, netem=netem_spec)
+    summary = launch(sc, scenario, list(overrides), base=base_port, duration=duration, out=out, netem=netem_spec,
+                     backend=delay_backend)
     click.echo(run_report(out, summary))
 
 

@@ -1,7 +1,7 @@
 """``tdpa run``: robot, cloud and (optionally) the netem shim as separate OS processes on loopback.
 
-Ports from ``base``: robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing). Without a
-shim the nodes talk directly. SIGINT or SIGTERM to the launcher is passed on as SIGTERM; every child
+Ports from ``base``: robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing), and the
+shim's control socket P+4 (``tdpa netem set``). Without a shim the nodes talk directly. SIGINT or SIGTERM to the launcher is passed on as SIGTERM; every child
 finishes its log and summary. Afterwards the launcher merges the two logs (same host clock) into the
 run's tracking and passivity figures, on the lockstep definitions.
 """
@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from common.config import Scenario
-from common.errors import LocalError
+from common.errors import ConfigError, LocalError
 from common.summary import write_summary
 from tdpa.merge import merged_figures
 
@@ -26,7 +26,7 @@ HOST = "127.0.0.1"
 
 def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
                   netem: str | None) -> dict[str, list[str]]:
-    """The command line of each child process."""
+    """The command line of each child process (``netem``: the shim's spec, None for no shim)."""
     me = [sys.executable, "-m", "tdpa"]
     sets = [x for o in overrides for x in ("--set", o)]
     robot_peer = base + 2 if netem else base + 1
@@ -43,16 +43,29 @@ def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duratio
     if netem:
         cmds["netem"] = [*me, "netem", "--robot-listen", f"{HOST}:{base + 2}", "--to-cloud", f"{HOST}:{base + 1}",
                          "--cloud-listen", f"{HOST}:{base + 3}", "--to-robot", f"{HOST}:{base}",
-                         "--up", netem, "--down", netem, "--duration", str(duration + 1.0),
-                         "--out", str(out / "netem")]
+                         "--up", netem, "--down", netem, "--control", f"{HOST}:{base + 4}",
+                         "--duration", str(duration + 1.0), "--out", str(out / "netem")]
     return cmds
 
 
 def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
-           netem: str | None) -> dict[str, Any]:
-    """Start the children, wait for them, forward signals, merge the logs; return the run summary."""
+           netem: str | None, backend: str = "shim") -> dict[str, Any]:
+    """Start the children, wait for them, forward signals, merge the logs; return the run summary.
+
+    backend "shim": the netem shim process carries the impairment; "tc": the kernel's netem on ``lo``,
+    filtered to the robot's and the cloud's ports, applied before the nodes start and removed on exit.
+    """
+    from netem.tc import apply_commands, clear_commands, detect_support, run_commands
+
     out.mkdir(parents=True, exist_ok=True)
-    cmds = node_commands(scenario_arg, overrides, base=base, duration=duration, out=out, netem=netem)
+    use_tc = bool(netem) and backend == "tc"
+    tc_root = None
+    if use_tc:
+        ok, what, tc_root = detect_support()
+        if not ok:
+            raise ConfigError(f"--delay-backend tc: {what}")
+    cmds = node_commands(scenario_arg, overrides, base=base, duration=duration, out=out,
+                         netem=None if use_tc else netem)
     procs: dict[str, subprocess.Popen] = {}
     interrupted = []
 
@@ -64,6 +77,8 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
 
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
+        if use_tc:
+            run_commands(apply_commands("lo", netem, [base, base + 1], root=tc_root))
         # the shim first, so that no early packet meets a closed port; then cloud and robot
         for name in ("netem", "cloud", "robot"):
             if name in cmds:
@@ -78,6 +93,8 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
                 p.kill()
                 p.wait()
     finally:
+        if use_tc:
+            run_commands(clear_commands("lo"), ignore_errors=True)  # even after Ctrl-C
         for s, handler in old.items():
             signal.signal(s, handler)
     codes = {name: p.returncode for name, p in procs.items()}
@@ -88,7 +105,8 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
     merged = merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
                             surface_z=ref.center[2] if ref.kind == "circle" else None)
     run = {
-        "scenario": scenario.scenario.name, "variant": scenario.variant, "netem": netem, "base_port": base,
+        "scenario": scenario.scenario.name, "variant": scenario.variant, "netem": netem,
+        "delay_backend": backend if netem else None, "base_port": base,
         "out": str(out),
         "duration_s": duration, "exit_codes": codes, "interrupted": interrupted[0] if interrupted else None,
         **merged,

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -19,24 +18,6 @@ import pytest
 pytestmark = pytest.mark.realtime
 
 FR3 = ["--set", "scenario.evaluation_start_s=1.0"]
-
-
-def _free_base() -> int:
-    """A base port P with P..P+3 free on loopback (checked by binding)."""
-    for base in range(41000 + (int(time.time() * 1000) % 97) * 40, 65000, 40):
-        socks = []
-        try:
-            for p in range(base, base + 4):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", p))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free UDP ports")
 
 
 def _tdpa(*args: str) -> list[str]:
@@ -53,11 +34,11 @@ def scheduling_stall(robot: dict) -> bool:
     return robot["loop"]["max_consecutive_missed"] >= 20 and robot["loop"]["compute_us"]["max"] < 10_000
 
 
-def _run(tmp_path: Path, *extra: str, duration: float = 5.0) -> tuple[dict, dict, dict]:
+def _run(tmp_path: Path, free_base, *extra: str, duration: float = 5.0) -> tuple[dict, dict, dict]:
     """One ``tdpa run``; run again, once, if a scheduling stall of the machine broke the 20-cycle limit."""
     for attempt in range(2):
         out = tmp_path / f"run{attempt}"
-        res = subprocess.run(_tdpa("run", "fr3-circle", "--duration", str(duration), "--base-port", str(_free_base()),
+        res = subprocess.run(_tdpa("run", "fr3-circle", "--duration", str(duration), "--base-port", str(free_base()),
                                    "--out", str(out), *FR3, *extra), capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
         robot = _summary(out / "robot")
@@ -66,8 +47,8 @@ def _run(tmp_path: Path, *extra: str, duration: float = 5.0) -> tuple[dict, dict
     return _summary(out), robot, _summary(out / "cloud")
 
 
-def test_no_shim_summaries_agree_and_the_loop_keeps_up(tmp_path) -> None:
-    run, robot, cloud = _run(tmp_path)
+def test_no_shim_summaries_agree_and_the_loop_keeps_up(tmp_path, free_base) -> None:
+    run, robot, cloud = _run(tmp_path, free_base)
     assert robot["cycles"] == 5000 and robot["ended"] == "duration"
     rp, cp = robot["packets"], cloud["packets"]
     # what one sent, the other received (loopback drops nothing; the tail may be cut by the stop)
@@ -83,8 +64,8 @@ def test_no_shim_summaries_agree_and_the_loop_keeps_up(tmp_path) -> None:
     assert 0.0 < robot["rtt_ms"]["p50"] < 5.0
 
 
-def test_with_the_shim_at_20ms_and_3_percent_loss(tmp_path) -> None:
-    run, robot, cloud = _run(tmp_path, "--netem", "delay 10ms 1ms loss 3%")
+def test_with_the_shim_at_20ms_and_3_percent_loss(tmp_path, free_base) -> None:
+    run, robot, cloud = _run(tmp_path, free_base, "--netem", "delay 10ms 1ms loss 3%")
     netem = _summary(Path(run["out"]) / "netem")
     assert robot["stable"] and robot["passivity_ok"] and cloud["passivity_ok"] and run["passivity_ok"]
     assert 18.0 < robot["rtt_ms"]["p50"] < 26.0
@@ -101,8 +82,8 @@ def _node(kind: str, base: int, out: Path, duration: float) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
-def test_start_order_cloud_one_second_after_the_robot(tmp_path) -> None:
-    base = _free_base()
+def test_start_order_cloud_one_second_after_the_robot(tmp_path, free_base) -> None:
+    base = free_base()
     robot = _node("robot", base, tmp_path, 6.0)
     time.sleep(1.0 + 1.5)  # 1.5 s: the robot's own start-up (model loading) before its loop runs
     cloud = _node("cloud", base, tmp_path, 6.0)
@@ -112,8 +93,8 @@ def test_start_order_cloud_one_second_after_the_robot(tmp_path) -> None:
     assert r["stable"] and r["passivity_ok"] and r["safe_mode"]["entered"] == 0
 
 
-def test_cloud_killed_mid_run_robot_enters_safe_mode(tmp_path) -> None:
-    base = _free_base()
+def test_cloud_killed_mid_run_robot_enters_safe_mode(tmp_path, free_base) -> None:
+    base = free_base()
     cloud = _node("cloud", base, tmp_path, 30.0)
     robot = _node("robot", base, tmp_path, 6.0)
     time.sleep(1.5 + 2.5)  # start-up, then 2.5 s of control
@@ -128,9 +109,9 @@ def test_cloud_killed_mid_run_robot_enters_safe_mode(tmp_path) -> None:
     assert r["command_success_rate"]["worst_window"] == 0.0  # the fault shows in the success windows
 
 
-def test_sigterm_finishes_logs_and_summaries(tmp_path) -> None:
+def test_sigterm_finishes_logs_and_summaries(tmp_path, free_base) -> None:
     out = tmp_path / "run"
-    proc = subprocess.Popen(_tdpa("run", "fr3-circle", "--duration", "30", "--base-port", str(_free_base()),
+    proc = subprocess.Popen(_tdpa("run", "fr3-circle", "--duration", "30", "--base-port", str(free_base()),
                                   "--out", str(out), *FR3), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(5.0)
     proc.send_signal(signal.SIGTERM)
