@@ -29,6 +29,7 @@ test-all: install
 bench: install
 	$(BIN)/tdpa bench lockstep --repeat 5
 	$(BIN)/tdpa bench realtime --duration 60
+	$(BIN)/tdpa bench netem
 
 # The README's FR3 table and figures (about 5 minutes on 2 cores).
 sweep: install

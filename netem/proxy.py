@@ -25,7 +25,9 @@ from netem.link import Link
 from netem.spec import parse_spec
 
 SPIN_NS = 150_000  # spin this long before a release instead of trusting select's timeout
-SPIN_FIFO_NS = 50_000  # under SCHED_FIFO select wakes within tens of us: spin less, leave the CPUs to the nodes
+SPIN_FIFO_NS = 120_000  # under SCHED_FIFO wake-ups are faster, but on a VM still ~100 us late
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's receive time of each datagram
+_TS_SPACE = socket.CMSG_SPACE(16)
 MAX_DATAGRAM = 65535
 
 
@@ -68,6 +70,7 @@ class UdpShim:
         self._order = 0
         self.spin_ns = SPIN_NS
         self._direction = {self.robot_sock: "up", self.cloud_sock: "down"}
+        self._realtime_offset = time.time_ns() - time.monotonic_ns()  # kernel stamps are CLOCK_REALTIME
         self._readable = [self.robot_sock, self.cloud_sock] + ([self.control_sock] if self.control_sock else [])
 
     @staticmethod
@@ -75,7 +78,20 @@ class UdpShim:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.bind(addr)
         sock.setblocking(False)
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        except OSError:  # not Linux: arrival is when we read the datagram
+            pass
         return sock
+
+    def _arrival_ns(self, anc: list, read_ns: int) -> int:
+        """A datagram's arrival [monotonic ns]: the kernel's receive stamp, so that our own wake-up
+        latency does not add to the emulated delay; the time we read it where there is none."""
+        for level, kind, payload in anc:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(payload) >= 16:
+                sec, nsec = int.from_bytes(payload[:8], "little"), int.from_bytes(payload[8:16], "little")
+                return min(read_ns, sec * 1_000_000_000 + nsec - self._realtime_offset)
+        return read_ns
 
     def _drain(self, direction: str, now: int) -> None:
         sock = self.robot_sock if direction == "up" else self.cloud_sock
@@ -83,12 +99,13 @@ class UdpShim:
         st = self.stats[direction]
         while True:
             try:
-                data = sock.recv(MAX_DATAGRAM)
+                data, anc, _, _ = sock.recvmsg(MAX_DATAGRAM, _TS_SPACE)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:  # e.g. ICMP port unreachable reported on this socket: not data
                 continue
             st.received += 1
+            now = self._arrival_ns(anc, now)
             releases = link.transmit(now, data)
             if not releases:
                 st.dropped += 1

@@ -134,3 +134,94 @@ def realtime_bench(*, duration: float, out: Path, base_port: int = 47100) -> str
     write_summary(out / "bench_realtime.json", results)
     lines.append(f"wrote {out / 'bench_realtime.json'}")
     return "\n".join(lines)
+
+
+def _timed_stream(dest: tuple[str, int], recv_port: int, n: int, period_s: float = 1e-3) -> tuple[np.ndarray, int]:
+    """Send n stamped datagrams at 1 kHz to ``dest``; return the one-way delays [us] of those that came
+    back to ``recv_port`` (kernel receive timestamps, SO_TIMESTAMPNS, against the sender's clock), and
+    how many were sent."""
+    import socket
+    import struct
+    import threading
+
+    from common.scheduler import FixedRateScheduler
+
+    so_timestampns = getattr(socket, "SO_TIMESTAMPNS", 35)
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.setsockopt(socket.SOL_SOCKET, so_timestampns, 1)
+    rx.bind(("127.0.0.1", recv_port))
+    rx.settimeout(0.5)
+    delays: list[int] = []
+
+    def receive() -> None:
+        while True:
+            try:
+                data, anc, _, _ = rx.recvmsg(64, socket.CMSG_SPACE(16))
+            except (TimeoutError, OSError):
+                return
+            sent = struct.unpack("<q", data[:8])[0]
+            for level, kind, payload in anc:
+                if level == socket.SOL_SOCKET and kind == so_timestampns:
+                    sec, nsec = struct.unpack("<qq", payload[:16])
+                    delays.append((sec * 1_000_000_000 + nsec - sent) // 1000)
+
+    thread = threading.Thread(target=receive, daemon=True)
+    thread.start()
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sched = FixedRateScheduler(int(period_s * 1e9), capacity=n + 1)
+    sched.start()
+    for _ in range(n):
+        sched.wait()
+        tx.sendto(struct.pack("<q", time.time_ns()) + b"\x00" * 56, dest)
+        sched.done()
+    thread.join(timeout=5.0)
+    tx.close()
+    rx.close()
+    return np.asarray(delays, dtype=float), n
+
+
+def netem_bench(*, packets: int, out: Path, base_port: int = 47200) -> str:
+    """Accuracy of the shim: realized against configured delay and loss, through the real UDP proxy at
+    1 kHz on loopback, with a no-shim baseline measured in the same run."""
+    import subprocess
+    import sys
+
+    cases = [("none (baseline: loopback)", None, 0.0, 0.0), ("delay 0ms", "delay 0ms", 0.0, 0.0),
+             ("delay 20ms", "delay 20ms", 20.0, 0.0), ("delay 40ms", "delay 40ms", 40.0, 0.0),
+             ("delay 40ms 2ms", "delay 40ms 2ms", 40.0, 0.0), ("delay 10ms loss 3%", "delay 10ms loss 3%", 10.0, 3.0)]
+    results, lines = {}, [f"netem shim accuracy, {packets} packets at 1 kHz per case (one-way, kernel timestamps):"]
+    baseline_us = 0.0
+    for i, (label, spec, delay_ms, loss_pct) in enumerate(cases):
+        port = base_port + 10 * i
+        shim = None
+        n_loss = packets * 4 if loss_pct else packets
+        if spec is not None:
+            shim = subprocess.Popen([sys.executable, "-m", "tdpa", "netem", "--robot-listen", f"127.0.0.1:{port + 2}",
+                                     "--to-cloud", f"127.0.0.1:{port + 1}", "--cloud-listen", f"127.0.0.1:{port + 3}",
+                                     "--to-robot", f"127.0.0.1:{port}", "--up", spec,
+                                     "--duration", str(n_loss / 1000 + 3), "--out", str(out / f"netem{i}")],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+            time.sleep(1.0)
+        d, sent = _timed_stream(("127.0.0.1", port + 2 if shim else port + 1), port + 1, n_loss)
+        if shim:
+            shim.terminate()
+            shim.wait(timeout=10)
+        if spec is None:
+            baseline_us = float(np.median(d))
+        err = d - baseline_us - delay_ms * 1e3
+        entry = {"configured_delay_ms": delay_ms, "sent": sent, "received": int(d.size),
+                 "loss_pct": 100.0 * (1 - d.size / sent), "configured_loss_pct": loss_pct,
+                 "delay_us": {"p50": float(np.median(d)), "p99": float(np.percentile(d, 99)), "max": float(d.max())},
+                 "error_us": {"p50": float(np.median(err)), "p99": float(np.percentile(err, 99)),
+                              "p99_abs": float(np.percentile(np.abs(err), 99)), "mean": float(err.mean())},
+                 "std_ms": float(d.std() / 1e3)}
+        results[label] = entry
+        e = entry["error_us"]
+        lines.append(f"  {label:26s} delay p50 {entry['delay_us']['p50'] / 1e3:8.3f} ms; error vs configured "
+                     f"(baseline {baseline_us:.0f} us removed) p50 {e['p50']:6.0f} us, p99 {e['p99']:6.0f} us, "
+                     f"mean {e['mean']:6.0f} us; std {entry['std_ms']:.3f} ms; loss {entry['loss_pct']:.2f} % "
+                     f"(configured {loss_pct:g} %, {sent} sent)")
+    out.mkdir(parents=True, exist_ok=True)
+    write_summary(out / "bench_netem.json", {"packets": packets, "baseline_us": baseline_us, "cases": results})
+    lines.append(f"wrote {out / 'bench_netem.json'}")
+    return "\n".join(lines)

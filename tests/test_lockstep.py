@@ -105,3 +105,18 @@ def test_bare_loop_without_the_run_log_runs_the_same_physics() -> None:
     assert "passivity_ok" not in bare.summary and "final_error_m" not in bare.summary
     assert bare.summary["packets"] == full.summary["packets"]
     assert bare.summary["w1_min_J"] == full.summary["w1_min_J"]
+
+
+@pytest.mark.parametrize("variant", ["baseline", "modified"])
+def test_fr3_under_a_replayed_time_varying_delay_stays_stable_and_passive(tmp_path, variant) -> None:
+    trace = tmp_path / "trace.csv"
+    # one-way delay jumping between 20 and 150 ms every 150 ms, with a lost stretch
+    rows = ["time_s,delay_ms,lost"] + [f"{0.15 * i:.2f},{150 if i % 2 else 20},{1 if i == 7 else 0}"
+                                       for i in range(20)]
+    trace.write_text("\n".join(rows) + "\n")
+    sc = load_scenario("fr3-circle", variant=variant, overrides=[
+        "scenario.duration_s=2.5", "scenario.evaluation_start_s=0.5", f"netem.up.trace_csv='{trace}'",
+        f"netem.down.trace_csv='{trace}'", "netem.up.trace_repeat=true", "netem.down.trace_repeat=true"])
+    s = simulate(sc).summary
+    assert s["stable"] and s["passivity_ok"]
+    assert s["packets"]["up"]["lost"] > 100  # the trace's lost stretch and the preset's 3 %
