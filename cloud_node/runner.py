@@ -75,6 +75,8 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     port = core.port
     end_reason = "duration"
     realtime = enter_loop(sched, rt_priority, cpu)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
     sched.start()
     t0 = None
     k = 0  # cycles since this process started

@@ -51,6 +51,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     end_reason = "duration"
     port = core.port
     realtime = enter_loop(sched, rt_priority, cpu)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
     sched.start()
     t0 = None
     k = 0

@@ -301,6 +301,8 @@ def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cl
     realtime = try_realtime(None if no_rt else 50)
     shim.spin_ns = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else SPIN_NS
     until = _time.monotonic_ns() + int(duration * 1e9) if duration else None
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ready").touch()
     try:
         shim.run(until_ns=until, stop=stop)
     finally:

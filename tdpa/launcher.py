@@ -48,6 +48,15 @@ def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duratio
     return cmds
 
 
+def _wait_ready(dirs: list[Path], procs: dict[str, subprocess.Popen], timeout_s: float = 60.0) -> None:
+    """Until every folder has its 'ready' file (or a child died, or the time is up)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not all((d / "ready").exists() for d in dirs):
+        if any(p.poll() is not None for p in procs.values()):
+            return  # a child failed to start: the summary check below reports it
+        time.sleep(0.02)
+
+
 def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
            netem: str | None, backend: str = "shim") -> dict[str, Any]:
     """Start the children, wait for them, forward signals, merge the logs; return the run summary.
@@ -79,12 +88,17 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
     try:
         if use_tc:
             run_commands(apply_commands("lo", netem, [base, base + 1], root=tc_root))
-        # the shim first, so that no early packet meets a closed port; then cloud and robot
+        # the shim and the cloud first, and the robot once they are bound (their 'ready' files), so
+        # that no early packet meets a closed port
         for name in ("netem", "cloud", "robot"):
-            if name in cmds:
-                with (out / f"{name}.stderr").open("wb") as err:
-                    procs[name] = subprocess.Popen(cmds[name], stdout=subprocess.DEVNULL, stderr=err,
-                                                   start_new_session=True)
+            if name not in cmds:
+                continue
+            if name == "robot":
+                _wait_ready([out / n for n in procs], procs)
+            (out / name / "ready").unlink(missing_ok=True)
+            with (out / f"{name}.stderr").open("wb") as err:
+                procs[name] = subprocess.Popen(cmds[name], stdout=subprocess.DEVNULL, stderr=err,
+                                               start_new_session=True)
         deadline = time.monotonic() + duration + 60.0  # start-up (model loading) plus a margin
         for p in procs.values():
             try:

@@ -28,23 +28,29 @@ def _summary(path: Path) -> dict:
     return json.loads((path / "summary.json").read_text())
 
 
-def scheduling_stall(robot: dict) -> bool:
-    """True if the robot missed 20 cycles in a row although no cycle's own work took even 10 ms: the
-    process was runnable at real-time priority and not scheduled (this box is a shared 2-vCPU VM)."""
-    return robot["loop"]["max_consecutive_missed"] >= 20 and robot["loop"]["compute_us"]["max"] < 10_000
+def scheduling_stall(*nodes: dict) -> bool:
+    """True if a node's loop stood still for more than 10 ms although no cycle's own work took 10 ms:
+    the process was runnable at real-time priority and not scheduled (this box is a shared 2-vCPU VM)."""
+    return any(n["loop"]["period_error_us"]["max"] > 10_000 and n["loop"]["compute_us"]["max"] < 10_000
+               for n in nodes)
+
+
+def _loop_kept_up(robot: dict, cloud: dict) -> bool:
+    return (robot["command_success_rate"]["overall"] >= 0.99 and robot["loop"]["max_consecutive_missed"] < 20
+            and cloud["loop"]["max_consecutive_missed"] < 20)
 
 
 def _run(tmp_path: Path, free_base, *extra: str, duration: float = 5.0) -> tuple[dict, dict, dict]:
-    """One ``tdpa run``; run again, once, if a scheduling stall of the machine broke the 20-cycle limit."""
+    """One ``tdpa run``; run again, once, if the loops fell behind during a scheduling stall."""
     for attempt in range(2):
         out = tmp_path / f"run{attempt}"
         res = subprocess.run(_tdpa("run", "fr3-circle", "--duration", str(duration), "--base-port", str(free_base()),
                                    "--out", str(out), *FR3, *extra), capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
-        robot = _summary(out / "robot")
-        if not scheduling_stall(robot):
+        robot, cloud = _summary(out / "robot"), _summary(out / "cloud")
+        if _loop_kept_up(robot, cloud) or not scheduling_stall(robot, cloud):
             break
-    return _summary(out), robot, _summary(out / "cloud")
+    return _summary(out), robot, cloud
 
 
 def test_no_shim_summaries_agree_and_the_loop_keeps_up(tmp_path, free_base) -> None:
