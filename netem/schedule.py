@@ -1,9 +1,12 @@
 """Time-varying one-way delay: schedules and trace replay, as functions of the sender's time.
 
 Kinds: ``steps`` (hold each value from its time on), ``linear`` (piecewise-linear between points,
-ramps included), ``sine`` (mean ± amplitude over a period) and ``trace`` (a CSV of
-``time_s, delay_ms[, lost]``, replayed with holds; ``lost`` = 1 drops the packet). Times wrap around
-the schedule's length when ``repeat`` is set.
+ramps included), ``sine`` (mean ± amplitude over a period), ``trace`` (a CSV of
+``time_s, delay_ms[, lost]``, replayed with holds; ``lost`` = 1 drops the packet) and ``sharp``: the
+second paper's "sharply varying" delay (Sun et al., Sec. 6.3: one way about 1.5 s ± 1.1 s, a delay
+rate above 1), made here as a seeded piecewise-linear walk between levels drawn uniformly from
+mean ± amplitude, each reached in 0.3-1.0 s (rates up to about 7). Times wrap around the
+schedule's length when ``repeat`` is set.
 """
 
 from __future__ import annotations
@@ -15,7 +18,8 @@ from pathlib import Path
 
 from common.errors import ConfigError
 
-KINDS: tuple[str, ...] = ("steps", "linear", "sine", "trace")
+KINDS: tuple[str, ...] = ("steps", "linear", "sine", "trace", "sharp")
+SHARP_SEGMENT_S = (0.3, 1.0)
 
 
 class DelaySchedule:
@@ -26,7 +30,7 @@ class DelaySchedule:
                  lost: list[bool] | None = None) -> None:
         if kind not in KINDS:
             raise ConfigError(f"schedule kind '{kind}' is not one of {', '.join(KINDS)}")
-        if kind != "sine" and not points:
+        if kind not in ("sine", "sharp") and not points:
             raise ConfigError(f"schedule '{kind}' needs at least one (time_s, delay_ms) point")
         if any(b[0] < a[0] for a, b in zip(points, points[1:])):
             raise ConfigError("schedule points must be sorted by time")
@@ -39,6 +43,22 @@ class DelaySchedule:
         self.mean, self.amplitude, self.period = mean_ms, amplitude_ms, period_s
         self.repeat = repeat
         self.span = self.times[-1] if self.times else period_s
+
+    @classmethod
+    def sharp(cls, mean_ms: float, amplitude_ms: float, *, seed: int | str = 0, span_s: float = 600.0) -> "DelaySchedule":
+        """The sharply varying delay: a seeded piecewise-linear walk (see the module doc)."""
+        import random
+
+        if amplitude_ms > mean_ms or mean_ms <= 0:
+            raise ConfigError(f"sharp schedule: need 0 < amplitude <= mean, got {mean_ms} ± {amplitude_ms} ms")
+        rng = random.Random(seed)
+        t, points = 0.0, [(0.0, mean_ms)]
+        while t < span_s:
+            t += rng.uniform(*SHARP_SEGMENT_S)
+            points.append((t, rng.uniform(mean_ms - amplitude_ms, mean_ms + amplitude_ms)))
+        sched = cls("linear", points, repeat=True)
+        sched.kind = "sharp"
+        return sched
 
     @classmethod
     def from_csv(cls, path: str | Path, *, repeat: bool = False) -> "DelaySchedule":
@@ -71,7 +91,7 @@ class DelaySchedule:
         if self.kind == "sine":
             return self.mean + self.amplitude * math.sin(2.0 * math.pi * t_s / self.period)
         t, i = self._index(t_s)
-        if self.kind == "linear" and i + 1 < len(self.times) and t >= self.times[0]:
+        if self.kind in ("linear", "sharp") and i + 1 < len(self.times) and t >= self.times[0]:
             t0, t1 = self.times[i], self.times[i + 1]
             w = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
             return self.delays[i] + w * (self.delays[i + 1] - self.delays[i])

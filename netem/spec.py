@@ -4,6 +4,7 @@
     loss [random] PCT [CORR%] | loss gemodel p [r [1-h [1-k]]] | loss state p13 [p31 [p32 [p23 [p14]]]]
     duplicate PCT [CORR%]      reorder PCT [CORR%] [gap N]      corrupt PCT [CORR%]
     rate RATE [OVERHEAD]       order keep|reorder               (ours: netem with/without a pfifo child)
+    schedule sharp|sine MEAN AMPLITUDE [PERIOD]                 (ours: a time-varying base delay)
 
 e.g. ``"delay 40ms 4ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% duplicate 0.1% rate 10mbit"``.
 Times take a unit (s, ms, us); RATE takes tc's (bit, kbit, mbit, gbit, bps, kbps, mbps, gbps; bps is
@@ -23,7 +24,9 @@ from netem.link import Link
 from netem.loss import GilbertElliott, MarkovLoss, RandomLoss
 from netem.schedule import DelaySchedule
 
-KEYWORDS = ("delay", "distribution", "loss", "duplicate", "reorder", "gap", "corrupt", "rate", "order")
+KEYWORDS = ("delay", "distribution", "loss", "duplicate", "reorder", "gap", "corrupt", "rate", "order",
+            "schedule")
+SCHEDULES = ("sharp", "sine")
 LOSS_MODELS = ("random", "gemodel", "state")
 _TIME = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)(s|sec|ms|msec|us|usec)$")
 _UNIT_MS = {"s": 1e3, "sec": 1e3, "ms": 1.0, "msec": 1.0, "us": 1e-3, "usec": 1e-3}
@@ -49,10 +52,15 @@ class NetemSpec:
     rate_bps: float = 0.0
     overhead_bytes: int = 0
     order: str = "keep"
+    schedule: tuple = ()  # (kind, mean_ms, amplitude_ms, period_s)
     words: str = field(default="", compare=False)
 
     def link(self, seed: int | str, schedule: DelaySchedule | None = None) -> Link:
-        """The :class:`Link` that applies these impairments."""
+        """The :class:`Link` that applies these impairments (``schedule``: a trace that overrides the spec's)."""
+        if schedule is None and self.schedule:
+            kind, mean, amp, period = self.schedule
+            schedule = (DelaySchedule.sharp(mean, amp, seed=f"{seed}/schedule") if kind == "sharp" else
+                        DelaySchedule("sine", mean_ms=mean, amplitude_ms=amp, period_s=period))
         loss = {"random": lambda a: RandomLoss(*a) if a else RandomLoss(0.0),
                 "gemodel": lambda a: GilbertElliott(*a), "state": lambda a: MarkovLoss(*a)}[self.loss_model]
         return Link(Delay(self.delay_ms, self.jitter_ms, self.distribution, corr_pct=self.delay_corr_pct),
@@ -159,6 +167,19 @@ def parse_spec(spec: str) -> NetemSpec:
             if peek(i).lstrip("-").isdigit():
                 out["overhead_bytes"] = max(0, int(peek(i)))
                 i += 1
+        elif word == "schedule":
+            kind = peek(i + 1)
+            if kind not in SCHEDULES:
+                raise _bad(spec, f"schedule '{kind}' is not one of {', '.join(SCHEDULES)}")
+            mean, amp = time_ms(i + 2, "schedule mean"), time_ms(i + 3, "schedule amplitude")
+            i += 4
+            period = 1.0
+            if _TIME.match(peek(i)):
+                period = time_ms(i, "schedule period") / 1e3
+                i += 1
+            if amp > mean:
+                raise _bad(spec, f"schedule amplitude {amp:g} ms exceeds its mean {mean:g} ms")
+            out["schedule"] = (kind, mean, amp, period)
         elif word == "order":
             if peek(i + 1) not in ORDERS:
                 raise _bad(spec, f"order '{peek(i + 1)}' is not one of {', '.join(ORDERS)}")

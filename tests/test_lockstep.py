@@ -120,3 +120,9 @@ def test_fr3_under_a_replayed_time_varying_delay_stays_stable_and_passive(tmp_pa
     s = simulate(sc).summary
     assert s["stable"] and s["passivity_ok"]
     assert s["packets"]["up"]["lost"] > 100  # the trace's lost stretch and the preset's 3 %
+
+
+@pytest.mark.parametrize("variant", ["baseline", "modified"])
+def test_planar_under_the_sharply_varying_delay_is_stable_and_passive(variant) -> None:
+    s = simulate(load_scenario("planar-sharp", variant=variant, overrides=["scenario.duration_s=10"])).summary
+    assert s["stable"] and s["passivity_ok"]

@@ -146,3 +146,15 @@ def test_schedules_and_trace_replay(tmp_path) -> None:
     assert tr.delay_ms(0.7) == 80.0 and tr.lost_at(0.7) and not tr.lost_at(1.2)
     link = Link(Delay(0.0), seed=0, schedule=tr)
     assert link.transmit(100_000_000, b"x") == [(120_000_000, b"x")] and link.transmit(600_000_000, b"x") == []
+
+
+def test_sharp_schedule_is_the_second_papers_delay() -> None:
+    link = parse_spec("schedule sharp 1500ms 1100ms").link(0)
+    d = np.array([link.transmit(k * 10_000_000, b"x")[0][0] / MS - k * 10 for k in range(6000)])  # 60 s
+    assert 1350 < d.mean() < 1650 and d.min() >= 400 - 1e-6 and d.max() <= 2600 + 1e-6
+    v = np.array([link.schedule.delay_ms(t) for t in np.arange(0, 60, 0.01)])
+    assert np.abs(np.diff(v) / 10.0).max() > 1.0  # a delay rate above 1 (ms per ms)
+    times = [t for t, _ in (link.transmit(k * 1_000_000, b"x")[0] for k in range(2000))]
+    assert all(b >= a for a, b in zip(times, times[1:]))  # still in order
+    with pytest.raises(Exception, match="amplitude 2000 ms exceeds its mean"):
+        parse_spec("schedule sharp 1500ms 2000ms")
