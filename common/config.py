@@ -35,6 +35,8 @@ CONTROLLERS: tuple[str, ...] = ("cartesian_pd", "cartesian_impedance")  # = clou
 DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal", "pareto", "paretonormal", "gamma")
 ORDERS: tuple[str, ...] = ("keep", "reorder")
+LOSS_MODELS: tuple[str, ...] = ("random", "gemodel", "state")
+LINK_SCHEDULES: tuple[str, ...] = ("sharp", "sine")
 REFERENCE_KINDS: tuple[str, ...] = ("point", "circle")
 AXES = "xyz"
 
@@ -231,15 +233,37 @@ class LinkSection:
     ("uniform": ±jitter; the others: sigma = jitter, see netem/delay.py), loss_pct [%] random loss;
     order "keep": packets leave in order (netem with a pfifo child, the default), "reorder": jitter
     may reorder them (netem's own tfifo).
-    spec: tc-netem words for every impairment (netem/spec.py); when given, they replace the fields
-    above. trace_csv: a ``time_s, delay_ms[, lost]`` trace replayed as the base delay (a path relative
-    to the config file), wrapping around when trace_repeat is true."""
+    The rest of netem's settings, with the meanings of netem/spec.py: delay_corr_pct;
+    loss_model "random" (loss_pct, loss_corr_pct), "gemodel" or "state" with loss_args [%];
+    duplicate_pct/duplicate_corr_pct, reorder_pct/reorder_corr_pct/reorder_gap, corrupt_pct/
+    corrupt_corr_pct; rate_bps [bit/s] (0 = unlimited) with overhead_bytes; schedule "" | "sharp" |
+    "sine" with schedule_mean_ms, schedule_amplitude_ms, schedule_period_s.
+    spec: the same in tc-netem words; when given, it replaces every field above.
+    trace_csv: a ``time_s, delay_ms[, lost]`` trace replayed as the base delay (a path relative to the
+    config file), wrapping around when trace_repeat is true."""
 
     delay_ms: float = 0.0
     jitter_ms: float = 0.0
     distribution: str = "uniform"
     loss_pct: float = 0.0
     order: str = "keep"
+    delay_corr_pct: float = 0.0
+    loss_model: str = "random"
+    loss_corr_pct: float = 0.0
+    loss_args: tuple[float, ...] = ()
+    duplicate_pct: float = 0.0
+    duplicate_corr_pct: float = 0.0
+    reorder_pct: float = 0.0
+    reorder_corr_pct: float = 0.0
+    reorder_gap: int = 0
+    corrupt_pct: float = 0.0
+    corrupt_corr_pct: float = 0.0
+    rate_bps: float = 0.0
+    overhead_bytes: int = 0
+    schedule: str = ""
+    schedule_mean_ms: float = 0.0
+    schedule_amplitude_ms: float = 0.0
+    schedule_period_s: float = 1.0
     spec: str = ""
     trace_csv: str = ""
     trace_repeat: bool = False
@@ -249,6 +273,22 @@ class LinkSection:
         _positive(self.jitter_ms, "jitter_ms", allow_zero=True)
         _choice(self.distribution, DISTRIBUTIONS, "distribution")
         _choice(self.order, ORDERS, "order")
+        _choice(self.loss_model, LOSS_MODELS, "loss_model")
+        if self.schedule:
+            _choice(self.schedule, LINK_SCHEDULES, "schedule")
+            if not 0 <= self.schedule_amplitude_ms <= self.schedule_mean_ms:
+                raise ConfigError("schedule_amplitude_ms must lie in [0, schedule_mean_ms]")
+        for key in ("delay_corr_pct", "loss_corr_pct", "duplicate_pct", "duplicate_corr_pct", "reorder_pct",
+                    "reorder_corr_pct", "corrupt_pct", "corrupt_corr_pct"):
+            if not 0.0 <= getattr(self, key) <= 100.0:
+                raise ConfigError(f"{key} = {getattr(self, key)} must lie in [0, 100]")
+        if any(not 0.0 <= a <= 100.0 for a in self.loss_args):
+            raise ConfigError("loss_args are percentages in [0, 100]")
+        if self.loss_model != "random" and not self.loss_args:
+            raise ConfigError(f"loss_model '{self.loss_model}' needs loss_args, e.g. [1, 10] for gemodel p r")
+        _positive(self.rate_bps, "rate_bps", allow_zero=True)
+        if self.reorder_gap < 0 or self.overhead_bytes < 0:
+            raise ConfigError("reorder_gap and overhead_bytes must be >= 0")
         if not 0.0 <= self.loss_pct <= 100.0:
             raise ConfigError(f"loss_pct = {self.loss_pct} must lie in [0, 100]")
 

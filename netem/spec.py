@@ -17,7 +17,7 @@ import difflib
 import re
 from dataclasses import dataclass, field
 
-from common.config import DISTRIBUTIONS, ORDERS, LinkSection
+from common.config import DISTRIBUTIONS, LINK_SCHEDULES as SCHEDULES, LOSS_MODELS, ORDERS, LinkSection
 from common.errors import ConfigError
 from netem.delay import Delay
 from netem.link import Link
@@ -26,8 +26,6 @@ from netem.schedule import DelaySchedule
 
 KEYWORDS = ("delay", "distribution", "loss", "duplicate", "reorder", "gap", "corrupt", "rate", "order",
             "schedule")
-SCHEDULES = ("sharp", "sine")
-LOSS_MODELS = ("random", "gemodel", "state")
 _TIME = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)(s|sec|ms|msec|us|usec)$")
 _UNIT_MS = {"s": 1e3, "sec": 1e3, "ms": 1.0, "msec": 1.0, "us": 1e-3, "usec": 1e-3}
 _RATE = re.compile(r"^(\d+(?:\.\d*)?)(bit|kbit|mbit|gbit|bps|kbps|mbps|gbps)$", re.IGNORECASE)
@@ -199,8 +197,14 @@ def build_link(cfg: LinkSection, seed: int | str, base_dir: str | None = None) -
     from pathlib import Path
 
     spec = parse_spec(cfg.spec) if cfg.spec else NetemSpec(
-        delay_ms=cfg.delay_ms, jitter_ms=cfg.jitter_ms, distribution=cfg.distribution,
-        loss_args=(cfg.loss_pct,), order=cfg.order)
+        delay_ms=cfg.delay_ms, jitter_ms=cfg.jitter_ms, delay_corr_pct=cfg.delay_corr_pct,
+        distribution=cfg.distribution, loss_model=cfg.loss_model,
+        loss_args=(cfg.loss_pct, cfg.loss_corr_pct) if cfg.loss_model == "random" else tuple(cfg.loss_args),
+        duplicate=(cfg.duplicate_pct, cfg.duplicate_corr_pct), reorder=(cfg.reorder_pct, cfg.reorder_corr_pct),
+        reorder_gap=cfg.reorder_gap, corrupt=(cfg.corrupt_pct, cfg.corrupt_corr_pct), rate_bps=cfg.rate_bps,
+        overhead_bytes=cfg.overhead_bytes, order=cfg.order,
+        schedule=(cfg.schedule, cfg.schedule_mean_ms, cfg.schedule_amplitude_ms, cfg.schedule_period_s)
+        if cfg.schedule else ())
     schedule = None
     if cfg.trace_csv:
         path = Path(cfg.trace_csv)

@@ -127,3 +127,18 @@ def test_config_table_takes_spec_words_and_a_trace(tmp_path) -> None:
     assert link.transmit(0, b"x") == []
     link = build_link(LinkSection(trace_csv="trace.csv"), 0, str(tmp_path))
     assert link.transmit(1_500_000_000, b"x") == [(1_550_000_000, b"x")]
+
+
+def test_config_table_fields_match_the_spec_words() -> None:
+    fields = LinkSection(delay_ms=40.0, jitter_ms=4.0, delay_corr_pct=25.0, distribution="normal",
+                         loss_model="gemodel", loss_args=(1.0, 10.0), duplicate_pct=1.0, reorder_pct=5.0,
+                         reorder_gap=3, corrupt_pct=0.5, rate_bps=1e7, overhead_bytes=20)
+    words = LinkSection(spec="delay 40ms 4ms 25% distribution normal loss gemodel 1% 10% duplicate 1% "
+                             "reorder 5% gap 3 corrupt 0.5% rate 10mbit 20")
+    a, b = build_link(fields, 4), build_link(words, 4)
+    assert [a.transmit(k * MS, b"p" * 50) for k in range(3000)] == [b.transmit(k * MS, b"p" * 50) for k in range(3000)]
+    from common.errors import ConfigError
+    with pytest.raises(ConfigError, match="loss_model 'state' needs loss_args"):
+        LinkSection(loss_model="state")
+    with pytest.raises(ConfigError, match="schedule = 'walk' is not valid"):
+        LinkSection(schedule="walk")
