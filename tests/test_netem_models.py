@@ -158,3 +158,19 @@ def test_sharp_schedule_is_the_second_papers_delay() -> None:
     assert all(b >= a for a, b in zip(times, times[1:]))  # still in order
     with pytest.raises(Exception, match="amplitude 2000 ms exceeds its mean"):
         parse_spec("schedule sharp 1500ms 2000ms")
+
+
+def test_gamma_quantiles_match_the_exact_erlang_law() -> None:
+    """Shape 4 is an integer: the CDF is Erlang's, 1 - sum_{n<4} e^-x x^n / n!, inverted by bisection."""
+    def quantile(p: float) -> float:
+        lo, hi = 0.0, 50.0
+        for _ in range(100):
+            mid = (lo + hi) / 2
+            cdf = 1 - sum(math.exp(-mid) * mid**n / math.factorial(n) for n in range(4))
+            lo, hi = (mid, hi) if cdf < p else (lo, mid)
+        return lo
+
+    probs = [0.01, 0.1, 0.5, 0.9, 0.99]
+    got = np.quantile(_delays("gamma", gamma_shape=4.0), probs)
+    want = [50.0 + 10.0 * (quantile(p) - 4.0) / 2.0 for p in probs]  # standardised: (g - k) / sqrt(k)
+    np.testing.assert_allclose(got, want, atol=0.4)
