@@ -14,7 +14,7 @@ from typing import Protocol
 
 from common.errors import LocalError
 from netem.delay import Delay
-from netem.loss import RandomLoss
+from netem.loss import Chance, RandomLoss
 from netem.schedule import DelaySchedule
 
 
@@ -27,24 +27,6 @@ class LinkModel(Protocol):
     ``now_ns``. An empty list drops it; two or more entries duplicate it."""
 
     def transmit(self, now_ns: int, data: bytes) -> list[tuple[int, bytes]]: ...
-
-
-class _Chance:
-    """A netem probability with correlation: the draw blends with the previous one."""
-
-    def __init__(self, pct: float, corr_pct: float = 0.0) -> None:
-        if not (0.0 <= pct <= 100.0 and 0.0 <= corr_pct <= 100.0):
-            raise LocalError(f"probabilities must lie in [0, 100] %, got {pct}, {corr_pct}")
-        self.p, self.rho, self.last = pct / 100.0, corr_pct / 100.0, 0.0
-
-    def __call__(self, rng: random.Random) -> bool:
-        if self.p == 0.0:
-            return False
-        u = rng.random()
-        if self.rho:
-            u = (1.0 - self.rho) * u + self.rho * self.last
-            self.last = u
-        return u < self.p
 
 
 class Link:
@@ -62,10 +44,10 @@ class Link:
         self.delay = delay
         self.loss = loss or RandomLoss(0.0)
         self.rng = random.Random(seed)
-        self.duplicate = _Chance(duplicate_pct, duplicate_corr_pct)
-        self.reorder = _Chance(reorder_pct, reorder_corr_pct)
+        self.duplicate = Chance(duplicate_pct, duplicate_corr_pct, "duplicate_pct")
+        self.reorder = Chance(reorder_pct, reorder_corr_pct, "reorder_pct")
         self.reorder_gap = reorder_gap
-        self.corrupt = _Chance(corrupt_pct, corrupt_corr_pct)
+        self.corrupt = Chance(corrupt_pct, corrupt_corr_pct, "corrupt_pct")
         self.ns_per_byte = 8e9 / rate_bps if rate_bps else 0.0
         self.overhead = overhead_bytes
         self.keep_order = keep_order

@@ -17,12 +17,13 @@ def _prob(value_pct: float, name: str) -> float:
     return value_pct / 100.0
 
 
-class RandomLoss:
-    """netem ``loss random P [CORR]``: drops with probability ``loss_pct`` [%]."""
+class Chance:
+    """A netem probability ``pct`` [%] with correlation ``corr_pct`` [%]: each draw blends with the last
+    one. ``drop(rng)`` (or calling it) says whether this packet is the one hit."""
 
-    def __init__(self, loss_pct: float, corr_pct: float = 0.0) -> None:
-        self.p = _prob(loss_pct, "loss_pct")
-        self.rho = _prob(corr_pct, "loss correlation")
+    def __init__(self, pct: float, corr_pct: float = 0.0, name: str = "probability") -> None:
+        self.p = _prob(pct, name)
+        self.rho = _prob(corr_pct, f"{name} correlation")
         self._last = 0.0
 
     def drop(self, rng: random.Random) -> bool:
@@ -33,6 +34,15 @@ class RandomLoss:
             u = (1.0 - self.rho) * u + self.rho * self._last
             self._last = u
         return u < self.p
+
+    __call__ = drop
+
+
+class RandomLoss(Chance):
+    """netem ``loss random P [CORR]``: drops with probability ``loss_pct`` [%]."""
+
+    def __init__(self, loss_pct: float, corr_pct: float = 0.0) -> None:
+        super().__init__(loss_pct, corr_pct, "loss_pct")
 
 
 class GilbertElliott:
