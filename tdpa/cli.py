@@ -143,7 +143,7 @@ Examples:
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Image file (default RUN_DIR/fig8.png for one run, ./fig8.png for several).")
 def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
-    """Plot runs in the style of the paper's Fig. 8, one column per RUN_DIR.
+    """Plot runs as the paper's Figure 8 does, one column per RUN_DIR.
 
     Rows: the real path x_r, the cloud's virtual path x_c and the reference in the table plane; the
     height above the table; alpha; beta.
