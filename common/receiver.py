@@ -6,7 +6,7 @@ seq again is a duplicate. Nothing here raises on bad input: it is counted under 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, asdict
+from dataclasses import dataclass
 from typing import Iterable
 
 from common.codec import Decoder, Packet
@@ -20,9 +20,6 @@ class RxCounters:
     stale: int = 0  # older than the newest seen
     duplicate: int = 0  # same seq as the newest seen
     malformed: int = 0  # undecodable, wrong version, kind, size or non-finite
-
-    def as_dict(self) -> dict[str, int]:
-        return asdict(self)
 
 
 class Receiver:

@@ -11,6 +11,7 @@ thin real-time shell around them.
 from __future__ import annotations
 
 import heapq
+from collections import deque
 import json
 import select
 import socket
@@ -29,6 +30,7 @@ SPIN_FIFO_NS = 120_000  # under SCHED_FIFO wake-ups are faster, but on a VM stil
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's receive time of each datagram
 _TS_SPACE = socket.CMSG_SPACE(16)
 MAX_DATAGRAM = 65535
+KEEP_SAMPLES = 600_000  # per direction: ten minutes at 1 kHz, so an endless run stays bounded
 
 
 @dataclass
@@ -37,8 +39,9 @@ class DirectionStats:
     sent: int = 0
     dropped: int = 0
     send_errors: int = 0
-    delays_us: list[int] = field(default_factory=list)  # realized: release - arrival [us]
-    lateness_us: list[int] = field(default_factory=list)  # release - scheduled release [us]
+    # the last KEEP_SAMPLES of each, for the percentiles; the counters above are exact
+    delays_us: deque = field(default_factory=lambda: deque(maxlen=KEEP_SAMPLES))  # release - arrival [us]
+    lateness_us: deque = field(default_factory=lambda: deque(maxlen=KEEP_SAMPLES))  # release - due [us]
 
     def summary(self) -> dict:
         d = np.asarray(self.delays_us or [0])

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import difflib
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from common.config import DISTRIBUTIONS, LINK_SCHEDULES as SCHEDULES, LOSS_MODELS, ORDERS, LinkSection
 from common.errors import ConfigError
@@ -51,7 +51,6 @@ class NetemSpec:
     overhead_bytes: int = 0
     order: str = "keep"
     schedule: tuple = ()  # (kind, mean_ms, amplitude_ms, period_s)
-    words: str = field(default="", compare=False)
 
     def link(self, seed: int | str, schedule: DelaySchedule | None = None) -> Link:
         """The :class:`Link` that applies these impairments (``schedule``: a trace that overrides the spec's)."""
@@ -189,7 +188,7 @@ def parse_spec(spec: str) -> NetemSpec:
             raise _bad(spec, f"unknown word '{word}'{extra}; valid: {', '.join(KEYWORDS)}")
     if out.get("reorder", (0.0,))[0] and not out.get("delay_ms"):
         raise _bad(spec, "reorder needs a delay to reorder against, e.g. delay 10ms reorder 25%")
-    return NetemSpec(words=spec, **out)
+    return NetemSpec(**out)
 
 
 def build_link(cfg: LinkSection, seed: int | str, base_dir: str | None = None) -> Link:

@@ -6,7 +6,7 @@ codec and the receive path exactly as the UDP runtime will. Deterministic for a 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 import math
 import time
@@ -141,8 +141,8 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         "velocity_limited_steps": plant.velocity_limited_steps,
         "passivity_tol_J": PASSIVITY_TOL_J,
         "packets": _packets(up_ch, down_ch, robot, cloud),
-        "config": {"tdpa": _section(scenario.tdpa), "reference": _section(scenario.reference), "netem": {
-            "up": _section(scenario.netem.up), "down": _section(scenario.netem.down)}},
+        "config": {"tdpa": asdict(scenario.tdpa), "reference": asdict(scenario.reference),
+                   "netem": asdict(scenario.netem)},
     }
     result = SimResult(summary, log)
     if out_dir is not None:
@@ -150,10 +150,6 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         result.out_dir = out_dir
         result.files = [log.save(out_dir / "log.npz"), write_summary(out_dir / "summary.json", summary)]
     return result
-
-
-def _section(obj: Any) -> dict[str, Any]:
-    return {k: v for k, v in vars(obj).items()}
 
 
 def _packets(up: VirtualChannel, down: VirtualChannel, robot: RobotCore, cloud: CloudCore) -> dict[str, Any]:

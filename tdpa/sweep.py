@@ -7,7 +7,6 @@ Each run sets the one-way delay of both directions to rtt/2 and keeps the scenar
 from __future__ import annotations
 
 import csv
-import json
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,7 +114,3 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                             if ok and ok[0]["on_surface_fraction"] is not None else None),
                     "sim_time_s_min": min(r["sim_time_s"] for r in rs)})
     return out
-
-
-def load_rows(path: Path) -> list[dict[str, Any]]:
-    return json.loads((path / "sweep.json").read_text(encoding="utf-8"))["rows"]
