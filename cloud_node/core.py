@@ -7,6 +7,12 @@ command packet. The session starts at the first state packet, with ``q_c = q_r``
 
 A cloud that gets no fresh state for ``lost_after`` consecutive cycles (the robot's own limit, 20)
 idles: it stops integrating ``q_c`` from a held velocity and stops commanding, until states return.
+
+Sessions (docs/RELIABILITY.md, "Sessions"): a state from a new robot session (the robot restarted)
+starts a new session as the first state did: ``q_c = q_r``, the reference from t = 0, the controller
+and the drift fresh, the port's energies zero. The robot's ``E_in`` is credited only from states
+addressed to this cloud process's session: before the robot has seen our first command, its figure
+belongs to an earlier session and would let the PC release energy that nobody injected.
 """
 
 from __future__ import annotations
@@ -18,8 +24,9 @@ import numpy as np
 from cloud_node.controllers import build_controller
 from cloud_node.drift import DriftCompensator
 from cloud_node.model import PinocchioModel
-from common.codec import CommandPacket, StatePacket, encode
+from common.codec import CommandPacket, StatePacket, encode, max_payload
 from common.config import Scenario
+from common.envelope import ROLE_CLOUD, Envelope, Security
 from common.passivity_port import SCHEMES, PassivityPort
 from common.receiver import Receiver
 from common.reference import build_reference
@@ -32,10 +39,14 @@ class CloudStep(NamedTuple):
 
 
 class CloudCore:
-    """Cloud side of the channel around a controller with ``compute(q, dq, x_ref, xd_ref)``."""
+    """Cloud side of the channel around a controller with ``compute(q, dq, x_ref, xd_ref)`` and ``reset()``.
+
+    ``security``: how packets are authenticated; ``session``: this process's session id (random u64).
+    """
 
     def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort, drift: DriftCompensator,
-                 controller, reference, eta: float, lost_after: int = 20) -> None:
+                 controller, reference, eta: float, security: Security, session: int,
+                 lost_after: int = 20) -> None:
         self.n = n_dof
         self.ts = ts_s
         self.port = port
@@ -43,7 +54,9 @@ class CloudCore:
         self.controller = controller
         self.reference = reference
         self.eta = eta
-        self.rx = Receiver(n_dof, StatePacket)
+        self.envelope = Envelope(ROLE_CLOUD, security, session, max_payload=max_payload(n_dof))
+        self.rx = Receiver(n_dof, StatePacket, self.envelope)
+        self.robot_session = 0  # the robot session the port's energies belong to
         self.lost_after = lost_after
         self.since_fresh = 0
         self.idle = False  # the robot is lost: no integration, no commands
@@ -63,7 +76,7 @@ class CloudCore:
         self.rtt_ns = -1  # round trip of the newest fresh packet, from its echo of our time [ns]; -1 if none
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> "CloudCore":
+    def from_scenario(cls, scenario: Scenario, security: Security, session: int) -> "CloudCore":
         model = PinocchioModel(scenario.model_path(), scenario.robot.site)
         t, ts = scenario.tdpa, scenario.scenario.ts_s
         port = SCHEMES[t.scheme]("admittance", ts, epsilon=t.epsilon, enabled=t.enabled)
@@ -71,7 +84,7 @@ class CloudCore:
         return cls(n_dof=model.n, ts_s=ts, port=port, drift=drift,
                    controller=build_controller(scenario.controller, model, ts),
                    reference=build_reference(scenario.reference), eta=t.eta if t.shortage else 0.0,
-                   lost_after=scenario.robot.safe_after_cycles)
+                   security=security, session=session, lost_after=scenario.robot.safe_after_cycles)
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes]) -> CloudStep:
         """One control cycle at this node's clock ``now_ns`` [ns]."""
@@ -85,9 +98,10 @@ class CloudCore:
             self.dq_rd, self.q_rd = pkt.dq, pkt.q
             self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
             self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
-            self.port.receive_peer_energy(pkt.e_in)
-            if not self.started:
-                self.started, self.t0_ns, self.q_c = True, now_ns, pkt.q.copy()
+            if self.rx.peer_session != self.robot_session:
+                self._new_session(now_ns, pkt.q)
+            if self.rx.acked:
+                self.port.receive_peer_energy(pkt.e_in)
         elif self.started and not self.idle:
             self.since_fresh += 1
             if self.since_fresh >= self.lost_after:
@@ -103,6 +117,21 @@ class CloudCore:
         self.x_ref, xd_ref = self.reference.at((now_ns - self.t0_ns) * 1e-9)
         self.tau_c = self.controller.compute(self.q_c, dq_c, self.x_ref, xd_ref)
         self.port.add_shortage(self.eta * self.ts * self.controller.damping_power)  # used from k+1 on (eq. 24b)
-        out = encode(CommandPacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, self.port.e_in, self.tau_c))
+        out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns,
+                                                      self.port.e_in, self.tau_c)),
+                                 seq=self.seq, peer=self.robot_session)
         self.seq += 1
         return CloudStep([out])
+
+    def _new_session(self, now_ns: int, q_r: np.ndarray) -> None:
+        """A state of a robot session we were not in: start over from the robot's configuration."""
+        if self.started:
+            self.events.append({"event": "new session", "cycle": self.cycle,
+                                "robot_session": f"{self.rx.peer_session:016x}"})
+            self.port.new_session()
+            self.controller.reset()
+            self.drift.reset()
+            self.dq_c = np.zeros(self.n)
+            self.tau_c = np.zeros(self.n)
+        self.robot_session = self.rx.peer_session
+        self.started, self.t0_ns, self.q_c = True, now_ns, q_r.copy()

@@ -25,6 +25,10 @@ class DriftCompensator:
         self._k_diag = np.diag(self.k_pos).copy() if diagonal else None  # elementwise is cheaper
         self.ts = ts_s
         self.enabled = enabled
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero drift, as at the start of a session."""
         self.delta = np.zeros(self.k_pos.shape[0])
 
     def correct(self, dq_rd: np.ndarray, q_rd: np.ndarray, q_c: np.ndarray) -> np.ndarray:

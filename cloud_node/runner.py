@@ -24,7 +24,8 @@ import numpy as np
 
 from cloud_node.core import CloudCore
 from common.config import Scenario
-from common.node_report import packets, port_figures, rtt_ms, write_outputs
+from common.envelope import Security, new_session_id
+from common.node_report import packets, port_figures, rtt_ms, start_outputs, write_outputs
 from common.runlog import RunLog
 from common.realtime import enter_loop, leave_loop
 from common.scheduler import FixedRateScheduler
@@ -55,13 +56,16 @@ class _ArrivalSleep:
 
 
 def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,
-              out: Path, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "",
+              out: Path, security: Security, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "",
               rt_priority: int | None = 50, cpu: int | None = None) -> dict:
-    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``.
+    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``
+    (the log also streamed to ``out/log.part`` while running).
 
-    rt_priority: SCHED_FIFO priority to ask for (None: stay SCHED_OTHER); cpu: pin to this CPU.
+    security: packet authentication; rt_priority: SCHED_FIFO priority to ask for (None: stay
+    SCHED_OTHER); cpu: pin to this CPU.
     """
-    core = CloudCore.from_scenario(scenario)
+    session_id = new_session_id()
+    core = CloudCore.from_scenario(scenario, security, session_id)
     ts_ns = int(round(scenario.scenario.ts_s * 1e9))
     steps = int(round(duration_s / scenario.scenario.ts_s)) if duration_s else None
     capacity = steps or int(DEFAULT_CAPACITY_S / scenario.scenario.ts_s)
@@ -74,8 +78,10 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     sched = FixedRateScheduler(ts_ns, capacity=capacity, sleep=arrivals)
     port = core.port
     end_reason = "duration"
+    ident = {"node": "cloud", "scenario": scenario.scenario.name, "variant": scenario.variant,
+             "security": {"mode": security.mode, "session": f"{session_id:016x}"}}
+    stream = start_outputs(out, log, ident)
     realtime = enter_loop(sched, rt_priority, cpu)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
     sched.start()
     t0 = None
@@ -120,14 +126,13 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                     log.steps = j + 1
                 j += 1
             sched.done()
+            stream.due()  # in the slack before the next deadline
             k += 1
     finally:
         leave_loop()
         endpoint.close()
     summary = {
-        "node": "cloud",
-        "scenario": scenario.scenario.name,
-        "variant": scenario.variant,
+        **ident,
         "ended": end_reason,
         "cycles": k,
         "session_cycles": j,
@@ -135,11 +140,13 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "realtime": realtime,
         "packets": packets(endpoint, core.rx),
         "rtt_ms": rtt_ms(rtts[:n_rtt]),
-        "session": {"established": core.started},
+        "session": {"established": core.started, "robot_sessions": core.rx.session_changes,
+                    "robot_session_at_end": f"{core.robot_session:016x}" if core.robot_session else None},
         "idle_cycles": idle,  # session cycles without a fresh state
         "robot_link": {"lost": sum(e["event"] == "robot lost" for e in core.events),
+                       "new_sessions": sum(e["event"] == "new session" for e in core.events),
                        "idle_at_end": core.idle, "events": core.events},
         **port_figures(port, 2),
     }
-    write_outputs(out, log, summary)
+    write_outputs(out, log, summary, stream)
     return summary

@@ -76,6 +76,12 @@ def encode(packet: Packet) -> bytes:
     return _PACK([PROTOCOL_VERSION, KIND_COMMAND, seq, t_ns, echo_seq, echo_t_ns, float(e_in), _vec(tau)])
 
 
+def max_payload(n_dof: int) -> int:
+    """The longest payload a packet for ``n_dof`` joints can have [bytes]: a msgpack array header,
+    seven header fields of at most 9 bytes each, and two vectors with their bin headers."""
+    return 1 + 7 * 9 + 2 * (5 + 8 * n_dof)
+
+
 class Decoder:
     """Decodes packets for a fixed number of joints ``n_dof`` and validates every field."""
 

@@ -2,22 +2,30 @@
 
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 
 import numpy as np
 
 from common.passivity_port import PassivityPort
 from common.receiver import Receiver
-from common.runlog import RunLog
+from common.runlog import LogStream, RunLog
 from common.summary import PASSIVITY_TOL_J, write_summary
 from common.udp_endpoint import UdpEndpoint
 
 
+NO_CLEAN_EXIT = "no clean exit: the process crashed or was killed (this is its start-up summary)"
+
+
 def packets(endpoint: UdpEndpoint, rx: Receiver) -> dict:
+    """Sent, received, applied, and every dropped datagram under its reason (common.receiver.REASONS)."""
     c = rx.counters
+    dropped = c.dropped()
     return {"sent": endpoint.sent, "send_errors": endpoint.send_errors, "received": c.received,
-            "fresh": c.fresh, "lost_est": rx.lost_estimate, "stale": c.stale, "duplicate": c.duplicate,
-            "malformed": c.malformed, "last_malformed_reason": rx.last_error or None}
+            "fresh": c.fresh, "lost_est": rx.lost_estimate, **dropped,
+            "hostile": sum(v for k, v in dropped.items() if k not in ("stale", "replayed")),
+            "last_drop_reason": rx.last_error or None, "peer_sessions": rx.session_changes}
 
 
 def rtt_ms(samples_ns: np.ndarray) -> dict:
@@ -46,8 +54,19 @@ def port_figures(port: PassivityPort, side: int) -> dict:
             coef: port.coef_max, "pc_active_steps": port.active_steps}
 
 
-def write_outputs(out: Path, log: RunLog, summary: dict) -> None:
-    """``out/log.npz`` and ``out/summary.json``."""
+def start_outputs(out: Path, log: RunLog, summary: dict) -> LogStream:
+    """Before the loop: a start-up ``summary.json`` that says the run has not ended cleanly (a kill -9
+    leaves it), and the streamed ``log.part``. ``summary``: the node's identity fields."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "log.npz").unlink(missing_ok=True)  # a folder reused: never leave an older complete log
+    write_summary(out / "summary.json", {**summary, "ended": NO_CLEAN_EXIT, "pid": os.getpid(),
+                                         "started_unix_s": time.time()})
+    return LogStream(log, out / "log.part")
+
+
+def write_outputs(out: Path, log: RunLog, summary: dict, stream: LogStream) -> None:
+    """``out/log.npz`` and the final ``out/summary.json``; the streamed ``log.part`` goes."""
     out.mkdir(parents=True, exist_ok=True)
     log.save(out / "log.npz")
+    stream.close(remove=True)
     write_summary(out / "summary.json", summary)

@@ -46,18 +46,24 @@ class PassivityPort:
         self.reset()
 
     def reset(self) -> None:
-        """Zero every energy, as at the start of a session."""
+        """Zero every energy and statistic, as at the start of a run."""
+        self.new_session()
+        self.coef_max = 0.0
+        self.w_min = 0.0  # the lowest balance after control [J], over every session
+        self.active_steps = 0
+        self.gated_steps = 0
+
+    def new_session(self) -> None:
+        """Zero the energy accounting with the peer (a new peer session: its energies start from zero,
+        and a held figure of the old one would let the PC release energy nobody injected). The
+        statistics (peaks, lowest balance, activity) carry on over sessions."""
         self.e_in = 0.0  # [J] cumulative energy into the channel at this port
         self.e_out = 0.0  # [J] cumulative energy out of the channel at this port
         self.e_diss = 0.0  # [J] cumulative energy dissipated by this PC
         self.e_peer = 0.0  # [J] running max of the peer's e_in as received
         self.shortage = 0.0  # [J] passivity-shortage credit S
         self.coef = 0.0  # last alpha [N·m·s/rad] or beta [rad/(N·m·s)]
-        self.coef_max = 0.0
         self.w = 0.0  # balance after this step's control [J]; < 0 only where the gate blocked or disabled
-        self.w_min = 0.0  # the lowest such balance [J]
-        self.active_steps = 0
-        self.gated_steps = 0
 
     def receive_peer_energy(self, e_in_peer: float) -> None:
         """Take a peer's cumulative input energy; only ever a running maximum (safe under reordering)."""

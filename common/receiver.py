@@ -1,72 +1,150 @@
-"""The receive path shared by both nodes: decode, validate, keep the newest packet, count the rest.
+"""The receive path shared by both nodes: open the frame, check the session and the replay window,
+decode, keep the newest packet, and count every datagram that is dropped under its reason.
 
-Loss is hold-last; a packet older than the newest seen (by seq) is stale and not applied; the same
-seq again is a duplicate. Nothing here raises on bad input: it is counted under ``malformed``.
+Sessions: each node process draws a random session id at start. The first authenticated frame from a
+peer session starts a session with it; a frame from a different, not yet seen peer session means the
+peer restarted: the receiver retires the old id (its late frames are dropped as ``other_session``) and
+reports the change through ``peer_session`` and ``session_changes``, for the core to reset its energy
+accounting. With ``require_ack`` (the robot) only frames addressed to this node's own session count:
+a command computed for an earlier robot process is never applied.
+
+Loss is hold-last; a packet older than the newest seen (by seq) is stale and not applied. Nothing here
+raises on bad input.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, fields
 from typing import Iterable
 
 from common.codec import Decoder, Packet
+from common.envelope import Envelope, Frame
 from common.errors import RemoteError
+from common.replay_window import ReplayWindow
+
+# why a datagram was dropped, in the order the checks run
+REASONS: tuple[str, ...] = (
+    "oversize",  # longer than any packet of the peer can be
+    "bad_version",  # not our protocol version (or not our protocol)
+    "truncated",  # shorter than its header says
+    "malformed",  # authenticated, but the header flags or the payload do not decode as the expected packet
+    "unauthenticated",  # no MAC while we require one
+    "mode_mismatch",  # MAC-only vs encrypted vs insecure: the peer is configured differently
+    "wrong_role",  # not sent by the peer's role (e.g. our own packets reflected back)
+    "forged",  # the MAC or the AEAD tag does not verify: altered, forged, truncated or another key
+    "other_session",  # from a retired peer session, or (robot) addressed to another incarnation of us
+    "replayed",  # a sequence number already seen in this session: a replay or a network duplicate
+    "stale",  # older than the newest packet held (reordered or too old): not applied
+)
 
 
 @dataclass
 class RxCounters:
     received: int = 0  # datagrams handed in
-    fresh: int = 0  # newest-so-far packets of the expected kind
-    stale: int = 0  # older than the newest seen
-    duplicate: int = 0  # same seq as the newest seen
-    malformed: int = 0  # undecodable, wrong version, kind, size or non-finite
+    fresh: int = 0  # newest-so-far packets of the expected kind: applied
+    oversize: int = 0
+    bad_version: int = 0
+    truncated: int = 0
+    malformed: int = 0
+    unauthenticated: int = 0
+    mode_mismatch: int = 0
+    wrong_role: int = 0
+    forged: int = 0
+    other_session: int = 0
+    replayed: int = 0
+    stale: int = 0
+
+    def dropped(self) -> dict[str, int]:
+        """Every reason with its count."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name in REASONS}
 
 
 class Receiver:
-    """Accepts packets of type ``expect`` for ``n_dof`` joints.
+    """Accepts packets of type ``expect`` for ``n_dof`` joints through ``envelope``.
 
-    ``take(inbox)`` returns the newest fresh packet among the datagrams, or None.
-    ``last_error`` keeps the reason of the most recent malformed datagram, for diagnostics.
+    ``take(inbox)`` returns the newest fresh packet among the datagrams, or None; ``acked`` says
+    whether that packet's sender was talking to our own session (its energy figure belongs to this
+    session). ``last_error`` keeps the reason of the most recent dropped datagram, for diagnostics.
     """
 
-    def __init__(self, n_dof: int, expect: type) -> None:
+    def __init__(self, n_dof: int, expect: type, envelope: Envelope, *, require_ack: bool = False,
+                 window: int = 4096) -> None:
         self.decoder = Decoder(n_dof)
         self.expect = expect
-        self.newest_seq = -1
-        self.first_seq = -1  # the first fresh seq: a peer that started earlier lost nothing before it
+        self.envelope = envelope
+        self.require_ack = require_ack
+        self.window = ReplayWindow(window)
+        self.peer_session = 0  # the peer process we are in session with (0: none yet)
+        self.session_changes = 0  # peer sessions started (the first one included)
+        self._retired: deque[int] = deque(maxlen=64)
+        self.acked = False
         self.counters = RxCounters()
         self.last_error = ""
+        self._first_seq = -1
+        self._session_fresh = self._session_stale = 0
+        self._lost_before = 0  # lost in earlier peer sessions
 
     def take(self, inbox: Iterable[bytes]) -> Packet | None:
         best = None
         c = self.counters
+        own = self.envelope.session
         for data in inbox:
             c.received += 1
+            frame = self.envelope.open(data)
+            if type(frame) is not Frame:
+                self._drop(frame, frame)
+                continue
+            if frame.sender in self._retired or (self.require_ack and frame.peer != own):
+                self._drop("other_session", "a frame of another session")
+                continue
+            if frame.sender != self.peer_session:
+                self._new_session(frame.sender)
+                best = None  # what came before in this batch belongs to the old session
+            verdict = self.window.admit(frame.seq)
+            if verdict == "replayed":
+                self._drop("replayed", f"seq {frame.seq} seen before")
+                continue
+            if verdict != "newest":
+                self._session_stale += 1
+                self._drop("stale", f"seq {frame.seq} older than {self.window.newest}")
+                continue
             try:
-                pkt = self.decoder.decode(data)
+                pkt = self.decoder.decode(frame.payload)
             except RemoteError as exc:
-                c.malformed += 1
-                self.last_error = str(exc)
+                self._drop("malformed", str(exc))
                 continue
-            if type(pkt) is not self.expect:
-                c.malformed += 1
-                self.last_error = f"expected {self.expect.__name__}, got {type(pkt).__name__}"
+            if type(pkt) is not self.expect or pkt.seq != frame.seq:
+                self._drop("malformed", f"expected a {self.expect.__name__} with seq {frame.seq}, "
+                                        f"got a {type(pkt).__name__} with seq {pkt.seq}")
                 continue
-            if pkt.seq > self.newest_seq:
-                if self.first_seq < 0:
-                    self.first_seq = pkt.seq
-                self.newest_seq = pkt.seq
-                c.fresh += 1
-                best = pkt
-            elif pkt.seq == self.newest_seq:
-                c.duplicate += 1
-            else:
-                c.stale += 1
+            if self._first_seq < 0:
+                self._first_seq = pkt.seq
+            self._session_fresh += 1
+            c.fresh += 1
+            best = pkt
+            self.acked = frame.peer == own
         return best
+
+    def _drop(self, reason: str, why: str) -> None:
+        setattr(self.counters, reason, getattr(self.counters, reason) + 1)
+        self.last_error = why if why != reason else reason
+
+    def _new_session(self, sender: int) -> None:
+        if self.peer_session:
+            self._retired.append(self.peer_session)
+        self._lost_before = self.lost_estimate
+        self.peer_session = sender
+        self.session_changes += 1
+        self.window.reset()
+        self._first_seq = -1
+        self._session_fresh = self._session_stale = 0
+        self.acked = False
 
     @property
     def lost_estimate(self) -> int:
-        """Sequence numbers between the first and the newest seen that never arrived."""
-        if self.first_seq < 0:
-            return 0
-        return max(0, self.newest_seq - self.first_seq + 1 - self.counters.fresh - self.counters.stale)
+        """Sequence numbers between the first and the newest seen of each peer session that never arrived."""
+        if self._first_seq < 0:
+            return self._lost_before
+        span = self.window.newest - self._first_seq + 1
+        return self._lost_before + max(0, span - self._session_fresh - self._session_stale)

@@ -2,10 +2,21 @@
 
 Open it with ``np.load("log.npz")`` (one array per field, first axis = step) or with pandas via
 :func:`to_dataframe`. Shapes: ``n`` = joints, vectors of positions are world-frame (3,).
+
+The real-time nodes also stream the log while they run (:class:`LogStream`): new rows are appended
+to ``log.part`` every ``flush_every`` rows, so a crash or ``kill -9`` loses at most that many. A clean
+end writes ``log.npz`` and removes ``log.part``; :func:`load` reads either.
+
+``log.part`` format: one JSON header line (``format``, ``n_dof``, ``fields`` with their shapes), then
+chunks of ``u64 rows`` followed by each block of that many rows, float64 little-endian: the scalars
+as one (rows, len(SCALARS)) block, then every vector field in the header's order. A chunk cut short
+by a kill is ignored.
 """
 
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -59,8 +70,97 @@ class RunLog:
         return path
 
 
+PART_FORMAT = "tdpa-runlog-1"
+
+
+class LogStream:
+    """Appends ``log``'s new rows to ``path`` (``log.part``); call :meth:`due` every step.
+
+    One ``writev`` system call per chunk, from the loop's slack after the cycle's work: the rows are
+    in the kernel's page cache once it returns, which is what survives a killed process.
+    """
+
+    def __init__(self, log: RunLog, path: Path, *, flush_every: int = 1000) -> None:
+        if flush_every < 1:
+            raise ValueError(f"flush_every must be >= 1 rows, got {flush_every}")
+        self.log = log
+        self.path = Path(path)
+        self.flush_every = flush_every
+        self.written = 0
+        self._vectors = [name for name, shape in FIELDS.items() if shape != ()]
+        header = {"format": PART_FORMAT, "n_dof": log.n_dof,
+                  "fields": {name: [log.n_dof if d == "n" else d for d in shape] for name, shape in FIELDS.items()}}
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.write(self._fd, (json.dumps(header) + "\n").encode())
+
+    def due(self) -> None:
+        """Flush if ``flush_every`` rows are waiting."""
+        if self.log.steps - self.written >= self.flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        a, b = self.written, min(self.log.steps, self.log.capacity)
+        if b <= a or self._fd < 0:
+            return
+        blocks = [np.uint64(b - a).tobytes(), self.log.scalars[a:b]]
+        blocks += [self.log.arrays[name][a:b] for name in self._vectors]
+        views = [memoryview(x).cast("B") for x in blocks]
+        done = os.writev(self._fd, views)
+        rest = b"".join(views)[done:] if done < sum(v.nbytes for v in views) else b""
+        while rest:  # a short write (a signal, a full disk): the rest in order, or an OSError
+            rest = rest[os.write(self._fd, rest):]
+        self.written = b
+
+    def close(self, *, remove: bool) -> None:
+        """Flush and close; ``remove`` deletes the file (the complete ``log.npz`` is written)."""
+        if self._fd >= 0:
+            self.flush()
+            os.close(self._fd)
+            self._fd = -1
+        if remove:
+            self.path.unlink(missing_ok=True)
+
+
+def load_part(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a ``log.part`` (a streamed log, e.g. of a killed node) into a dict of arrays."""
+    raw = Path(path).read_bytes()
+    end = raw.index(b"\n")
+    header = json.loads(raw[:end])
+    if header.get("format") != PART_FORMAT:
+        raise ValueError(f"{path}: not a {PART_FORMAT} file")
+    shapes = {name: tuple(shape) for name, shape in header["fields"].items()}
+    scalars = [n for n, sh in shapes.items() if sh == ()]
+    vectors = [n for n, sh in shapes.items() if sh != ()]
+    row_floats = len(scalars) + sum(int(np.prod(shapes[n])) for n in vectors)
+    chunks: dict[str, list[np.ndarray]] = {n: [] for n in shapes}
+    pos = end + 1
+    while pos + 8 <= len(raw):
+        rows = int(np.frombuffer(raw, dtype="<u8", count=1, offset=pos)[0])
+        size = rows * row_floats * 8
+        if pos + 8 + size > len(raw):
+            break  # the last chunk was cut short
+        flat = np.frombuffer(raw, dtype="<f8", count=rows * row_floats, offset=pos + 8)
+        block = flat[: rows * len(scalars)].reshape(rows, len(scalars))
+        for i, n in enumerate(scalars):
+            chunks[n].append(block[:, i])
+        at = rows * len(scalars)
+        for n in vectors:
+            k = rows * int(np.prod(shapes[n]))
+            chunks[n].append(flat[at:at + k].reshape(rows, *shapes[n]))
+            at += k
+        pos += 8 + size
+    return {n: np.concatenate(c) if c else np.zeros((0, *shapes[n])) for n, c in chunks.items()}
+
+
 def load(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a ``log.npz`` into a dict of arrays."""
+    """Read a run's log into a dict of arrays: a ``log.npz``, a ``log.part``, or a run folder (its
+    ``log.npz``, else the ``log.part`` a killed node left)."""
+    path = Path(path)
+    if path.is_dir() or (path.suffix == ".npz" and not path.exists()):
+        folder = path if path.is_dir() else path.parent
+        path = folder / "log.npz" if (folder / "log.npz").exists() else folder / "log.part"
+    if path.suffix == ".part":
+        return load_part(path)
     with np.load(path) as data:
         return {k: data[k] for k in data.files}
 

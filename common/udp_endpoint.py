@@ -11,6 +11,28 @@ import socket
 from common.errors import ConfigError
 
 MAX_DATAGRAM = 65535
+RECEIVE_BUFFER_BYTES = 4 << 20  # room for a burst of large hostile datagrams without losing our own
+
+
+def enlarge_receive_buffer(sock: socket.socket, size: int = RECEIVE_BUFFER_BYTES) -> int:
+    """Ask for a ``size``-byte receive buffer (beyond net.core.rmem_max where permitted); the size granted."""
+    for opt in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if opt is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, size)
+            break
+        except OSError:  # SO_RCVBUFFORCE needs CAP_NET_ADMIN
+            continue
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+
+def resolve(addr: tuple[str, int], what: str) -> tuple[str, int]:
+    """``addr`` with its host resolved to an IPv4 address, or a ConfigError naming the option."""
+    try:
+        return socket.getaddrinfo(addr[0], addr[1], socket.AF_INET, socket.SOCK_DGRAM)[0][4][:2]
+    except OSError as exc:
+        raise ConfigError(f"{what} {addr[0]}:{addr[1]}: cannot resolve the host ({exc.strerror})") from None
 
 
 def parse_address(text: str, what: str) -> tuple[str, int]:
@@ -25,14 +47,15 @@ class UdpEndpoint:
     """Bound to ``bind``, sending to ``peer``; counts sent, send errors and received datagrams."""
 
     def __init__(self, bind: tuple[str, int], peer: tuple[str, int]) -> None:
+        self.peer = resolve(peer, "--peer")
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self.sock.bind(bind)
+            self.sock.bind(resolve(bind, "--bind"))
         except OSError as exc:
             self.sock.close()
             raise ConfigError(f"cannot bind {bind[0]}:{bind[1]}: {exc.strerror}") from None
         self.sock.setblocking(False)
-        self.peer = peer
+        self.receive_buffer = enlarge_receive_buffer(self.sock)
         self.sent = 0
         self.send_errors = 0
         self.received = 0

@@ -21,7 +21,8 @@ from typing import Callable
 
 import numpy as np
 
-from common.errors import ConfigError
+from common.errors import ConfigError, TdpaError
+from common.udp_endpoint import enlarge_receive_buffer, resolve
 from netem.link import Link
 from netem.spec import parse_spec
 
@@ -65,8 +66,9 @@ class UdpShim:
         self.seed = seed
         self.specs = dict(specs or {})
         self.changes = 0
+        self.control_rejected = 0  # control datagrams that were not a valid request
         self._retired: dict[str, dict[str, int]] = {"up": {}, "down": {}}
-        self.to_cloud, self.to_robot = to_cloud, to_robot
+        self.to_cloud, self.to_robot = resolve(to_cloud, "--to-cloud"), resolve(to_robot, "--to-robot")
         self.up, self.down = up, down
         self.stats = {"up": DirectionStats(), "down": DirectionStats()}
         self._heap: list[tuple[int, int, str, int, bytes]] = []  # (release, order, direction, arrival, data)
@@ -79,8 +81,13 @@ class UdpShim:
     @staticmethod
     def _bind(addr: tuple[str, int]) -> socket.socket:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind(addr)
+        try:
+            sock.bind(resolve(addr, "address"))
+        except OSError as exc:
+            sock.close()
+            raise ConfigError(f"cannot bind {addr[0]}:{addr[1]}: {exc.strerror}") from None
         sock.setblocking(False)
+        enlarge_receive_buffer(sock)
         try:
             sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
         except OSError:  # not Linux: arrival is when we read the datagram
@@ -186,12 +193,17 @@ class UdpShim:
                     self.set_link(d, link)
                     self.specs[d] = str(request[d])
                 reply = {"ok": True, "specs": self.specs}
-            except (ValueError, ConfigError) as exc:
-                reply = {"ok": False, "error": str(exc)}
-            self.control_sock.sendto(json.dumps(reply).encode(), addr)
+            except (ValueError, TdpaError, RecursionError) as exc:  # RecursionError: absurdly nested JSON
+                self.control_rejected += 1
+                reply = {"ok": False, "error": str(exc)[:200]}
+            try:
+                self.control_sock.sendto(json.dumps(reply).encode(), addr)
+            except OSError:  # the asker is gone: nothing to tell
+                pass
 
     def summary(self) -> dict:
-        out = {"in_flight": len(self._heap), "changes": self.changes, "specs": self.specs}
+        out = {"in_flight": len(self._heap), "changes": self.changes, "control_rejected": self.control_rejected,
+               "specs": self.specs}
         for d, link in (("up", self.up), ("down", self.down)):
             counts = {k: v + self._retired[d].get(k, 0) for k, v in link.counts.items()}
             out[d] = {**self.stats[d].summary(), **counts}

@@ -9,7 +9,13 @@ Session and safety, as a small state machine:
 * ``active``: from the first fresh command on; the TDPA port starts from zero energies then.
 * ``safe``: no fresh command for ``safe_after`` consecutive cycles (libfranka's 20). Local joint
   damping only, which is passive; the port is not stepped, so no channel energy flows. A fresh
-  command returns the robot to ``active`` in the same session (the energies carry on).
+  command of the same cloud session returns the robot to ``active`` (the energies carry on).
+
+Sessions (docs/RELIABILITY.md, "Sessions"): the robot only applies commands that are authenticated,
+come from the cloud session it is in and are addressed to this robot process's own session id. A
+command from a new cloud session (the cloud restarted) starts a new session: the port's energies
+restart from zero on both sides, because a held ``E_in`` of the old cloud would let the PC release
+energy that nobody injected. Until such a command arrives the robot stays in ``safe``.
 
 A state packet goes out every cycle in every state, so a cloud can start at any time.
 """
@@ -20,8 +26,9 @@ from typing import Iterable, NamedTuple
 
 import numpy as np
 
-from common.codec import CommandPacket, StatePacket, encode
+from common.codec import CommandPacket, StatePacket, encode, max_payload
 from common.config import Scenario
+from common.envelope import ROLE_ROBOT, Envelope, Security
 from common.errors import ConfigError
 from common.passivity_port import SCHEMES, PassivityPort
 from common.receiver import Receiver
@@ -39,18 +46,22 @@ class RobotCore:
 
     ``eta``: shortage share in [0, 1]; 0 disables the augmentation. ``safe_damping`` [N·m·s/rad],
     shape (n,): the local damping of the ``waiting`` and ``safe`` states; ``safe_after`` [cycles].
-    ``events`` lists every safe-mode entry and exit with its cycle and latency.
+    ``security``: how packets are authenticated; ``session``: this process's session id (random u64).
+    ``events`` lists every safe-mode entry and exit and every new session with its cycle.
     """
 
     def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort, damping: np.ndarray, eta: float,
-                 safe_damping: np.ndarray | float = 5.0, safe_after: int = 20) -> None:
+                 security: Security, session: int, safe_damping: np.ndarray | float = 5.0,
+                 safe_after: int = 20) -> None:
         self.n = n_dof
         self.ts = ts_s
         self.port = port
         self.shortage_weights = eta * ts_s * np.asarray(damping, dtype=float).reshape(n_dof)
         self.safe_damping = np.broadcast_to(np.asarray(safe_damping, dtype=float), (n_dof,)).copy()
         self.safe_after = safe_after
-        self.rx = Receiver(n_dof, CommandPacket)
+        self.envelope = Envelope(ROLE_ROBOT, security, session, max_payload=max_payload(n_dof))
+        self.rx = Receiver(n_dof, CommandPacket, self.envelope, require_ack=True)
+        self.cloud_session = 0  # the cloud session the port's energies belong to
         self.tau_d = np.zeros(n_dof)  # last received command [N·m]; zero before the first
         self.state = "waiting"
         self.cycle = 0
@@ -64,14 +75,16 @@ class RobotCore:
         self.rtt_ns = -1  # round trip of the newest fresh packet, from its echo of our time [ns]; -1 if none
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, damping: np.ndarray) -> "RobotCore":
+    def from_scenario(cls, scenario: Scenario, damping: np.ndarray, security: Security,
+                      session: int) -> "RobotCore":
         t = scenario.tdpa
         port = SCHEMES[t.scheme]("impedance", scenario.scenario.ts_s, epsilon=t.epsilon, enabled=t.enabled)
         r = scenario.robot
         if len(r.safe_damping_nms) not in (1, len(damping)):
             raise ConfigError(f"robot.safe_damping_nms needs 1 or {len(damping)} values, got {len(r.safe_damping_nms)}")
         return cls(n_dof=len(damping), ts_s=scenario.scenario.ts_s, port=port, damping=damping,
-                   eta=t.eta if t.shortage else 0.0, safe_damping=np.asarray(r.safe_damping_nms),
+                   eta=t.eta if t.shortage else 0.0, security=security, session=session,
+                   safe_damping=np.asarray(r.safe_damping_nms),
                    safe_after=r.safe_after_cycles)
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray) -> RobotStep:
@@ -79,6 +92,8 @@ class RobotCore:
         pkt = self.rx.take(inbox)
         port = self.port
         if pkt is not None:
+            if self.rx.peer_session != self.cloud_session:
+                self._new_session()
             if self.state != "active":
                 self._activate()
             self.since_fresh = 0
@@ -97,24 +112,32 @@ class RobotCore:
             tau_r = -port.step(dq, -self.tau_d)
         else:
             tau_r = -self.safe_damping * dq
-        out = encode(StatePacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, port.e_in, dq, q))
+        out = self.envelope.seal(encode(StatePacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, port.e_in,
+                                                    dq, q)), seq=self.seq, peer=self.cloud_session)
         self.seq += 1
         self.cycle += 1
         return RobotStep(tau_r, [out])
 
+    def _new_session(self) -> None:
+        """A command of a cloud session we were not in: the energies restart from zero."""
+        if self.cloud_session:
+            self.events.append({"event": "new session", "cycle": self.cycle,
+                                "cloud_session": f"{self.rx.peer_session:016x}"})
+        self.cloud_session = self.rx.peer_session
+        self.port.new_session()
+
     def _activate(self) -> None:
         if self.state == "waiting":
-            self.port.reset()  # the session starts with zero energies
             self.session_cycle = self.cycle
         else:
-            entered = self.events[-1]["cycle"]
+            entered = next(e["cycle"] for e in reversed(self.events) if e["event"] == "enter")
             self.events.append({"event": "exit", "cycle": self.cycle, "duration_cycles": self.cycle - entered})
         self.state = "active"
 
     def safe_mode_summary(self) -> dict:
         """``safe_mode`` figures of a summary: entries, exits, the largest entry latency [cycles], events."""
         entries = [e for e in self.events if e["event"] == "enter"]
-        return {"entered": len(entries), "exited": len(self.events) - len(entries),
+        return {"entered": len(entries), "exited": sum(e["event"] == "exit" for e in self.events),
                 "max_latency_cycles": max((e["latency_cycles"] for e in entries), default=0),
                 "in_safe_mode_at_end": self.state == "safe", "events": self.events}
 

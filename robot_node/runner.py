@@ -2,7 +2,8 @@
 
 A thin shell: the fixed-rate scheduler wakes it, it drains the socket, steps the plant and the core,
 sends the state packet, and records the cycle. SIGINT/SIGTERM end the loop; the log and the summary
-are always written. The robot's safety does not depend on the cloud: before a session and in safe mode
+are always written; the log is also streamed to ``log.part`` every second, so a kill -9 loses at most
+the last second. The robot's safety does not depend on the cloud: before a session and in safe mode
 it applies local joint damping; a joint speed above ``robot.max_joint_speed_rad_s`` ends control for
 the rest of the run (local damping, ``stable: false``).
 """
@@ -16,7 +17,8 @@ from typing import Callable
 import numpy as np
 
 from common.config import Scenario
-from common.node_report import packets, port_figures, rtt_ms, success_rate, write_outputs
+from common.envelope import Security, new_session_id
+from common.node_report import packets, port_figures, rtt_ms, start_outputs, success_rate, write_outputs
 from common.runlog import RunLog
 from common.realtime import enter_loop, leave_loop
 from common.scheduler import FixedRateScheduler
@@ -28,14 +30,16 @@ DEFAULT_CAPACITY_S = 600.0  # cycles kept in the log when no duration is given
 
 
 def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,
-              out: Path, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "",
+              out: Path, security: Security, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "",
               rt_priority: int | None = 50, cpu: int | None = None) -> dict:
     """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``.
 
-    rt_priority: SCHED_FIFO priority to ask for (None: stay SCHED_OTHER); cpu: pin to this CPU.
+    security: packet authentication; rt_priority: SCHED_FIFO priority to ask for (None: stay
+    SCHED_OTHER); cpu: pin to this CPU.
     """
     plant = MujocoPlant.from_scenario(scenario)
-    core = RobotCore.from_scenario(scenario, plant.damping)
+    session_id = new_session_id()
+    core = RobotCore.from_scenario(scenario, plant.damping, security, session_id)
     ts_ns = int(round(scenario.scenario.ts_s * 1e9))
     steps = int(round(duration_s / scenario.scenario.ts_s)) if duration_s else None
     capacity = steps or int(DEFAULT_CAPACITY_S / scenario.scenario.ts_s)
@@ -50,8 +54,10 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     diverged = ""
     end_reason = "duration"
     port = core.port
+    ident = {"node": "robot", "scenario": scenario.scenario.name, "variant": scenario.variant,
+             "security": {"mode": security.mode, "session": f"{session_id:016x}"}}
+    stream = start_outputs(out, log, ident)
     realtime = enter_loop(sched, rt_priority, cpu)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
     sched.start()
     t0 = None
@@ -91,22 +97,23 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 a["f_contact"][k] = plant.contact_force()
                 log.steps = k + 1
             sched.done()
+            stream.due()  # in the slack before the next deadline
             k += 1
     finally:
         leave_loop()
         endpoint.close()
     session = core.session_cycle
     summary = {
-        "node": "robot",
-        "scenario": scenario.scenario.name,
-        "variant": scenario.variant,
+        **ident,
         "ended": end_reason,
         "cycles": k,
         "loop": sched.stats(),
         "realtime": realtime,
         "packets": packets(endpoint, core.rx),
         "rtt_ms": rtt_ms(rtts[:n_rtt]),
-        "session": {"established": session >= 0, "start_cycle": session if session >= 0 else None},
+        "session": {"established": session >= 0, "start_cycle": session if session >= 0 else None,
+                    "cloud_sessions": core.rx.session_changes,
+                    "cloud_session_at_end": f"{core.cloud_session:016x}" if core.cloud_session else None},
         "command_success_rate": success_rate(fresh[max(session, 0):min(k, capacity)] if session >= 0
                                              else np.zeros(0, dtype=bool)),
         "safe_mode": core.safe_mode_summary(),
@@ -117,5 +124,5 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "torque_rate_limited_steps": plant.rate_limited_steps,
         "velocity_limited_steps": plant.velocity_limited_steps,
     }
-    write_outputs(out, log, summary)
+    write_outputs(out, log, summary, stream)
     return summary

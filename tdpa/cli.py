@@ -12,7 +12,8 @@ from common.errors import ConfigError, TdpaError
 
 
 class _Group(click.Group):
-    """Turns our own errors into one line on stderr and exit code 2, with no traceback."""
+    """Every error the user can cause, as one line on stderr with a non-zero exit code, no traceback:
+    our own errors and unusable files exit 2, as click's usage errors do."""
 
     def invoke(self, ctx: click.Context):
         try:
@@ -20,6 +21,26 @@ class _Group(click.Group):
         except TdpaError as exc:
             click.echo(f"error: {exc}", err=True)
             ctx.exit(2)
+        except OSError as exc:  # e.g. an output folder we may not write
+            where = f"{exc.filename}: " if exc.filename else ""
+            click.echo(f"error: {where}{exc.strerror or exc}", err=True)
+            ctx.exit(2)
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode: bool = True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, False, **extra)
+        except click.ClickException as exc:  # click would print the usage and a hint over three lines
+            message = " ".join(exc.format_message().split())
+            ctx = getattr(exc, "ctx", None)
+            hint = f" (see: {ctx.command_path} --help)" if isinstance(exc, click.UsageError) and ctx else ""
+            click.echo(f"error: {message}{hint}", err=True)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo("error: aborted", err=True)
+            sys.exit(1)
+        sys.exit(code if isinstance(code, int) else 0)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -191,9 +212,34 @@ def _node_scenario(scenario: str, overrides: tuple[str, ...]):
 
 
 _NODE_EPILOG = """\b
-Examples (one machine; on two, use the hosts' addresses):
-  tdpa robot fr3-circle --bind 127.0.0.1:47000 --peer 127.0.0.1:47001 --duration 20 --out runs/r
-  tdpa cloud fr3-circle --bind 127.0.0.1:47001 --peer 127.0.0.1:47000 --duration 20 --out runs/c"""
+Examples (one machine; on two, use the hosts' addresses and copy the key file over ssh):
+  tdpa keygen tdpa.key
+  tdpa robot fr3-circle --bind 127.0.0.1:47000 --peer 127.0.0.1:47001 --key-file tdpa.key --duration 20 --out runs/r
+  tdpa cloud fr3-circle --bind 127.0.0.1:47001 --peer 127.0.0.1:47000 --key-file tdpa.key --duration 20 --out runs/c"""
+
+
+def _security_options(f):
+    for opt in reversed([
+        click.option("--key-file", type=click.Path(dir_okay=False, path_type=Path), default=None,
+                     envvar="TDPA_KEY_FILE", show_envvar=True,
+                     help="The pre-shared key (tdpa keygen FILE) that authenticates every packet."),
+        click.option("--encrypt", is_flag=True,
+                     help="Also encrypt (ChaCha20-Poly1305; needs the 'encrypt' extra). Both nodes must agree."),
+        click.option("--insecure", is_flag=True,
+                     help="No authentication: anyone who can send a datagram can steer the robot."),
+    ]):
+        f = opt(f)
+    return f
+
+
+def _security(key_file: Path | None, insecure: bool, encrypt: bool):
+    from common.keyfile import security_from_options
+
+    security = security_from_options(key_file, insecure=insecure, encrypt=encrypt)
+    if insecure:
+        click.echo("warning: --insecure: packets are not authenticated; anyone who can reach the ports "
+                   "can command the robot", err=True)
+    return security
 
 
 def _node_options(f):
@@ -213,11 +259,12 @@ def _node_options(f):
         click.option("--cpu", type=click.IntRange(0), default=None, help="Pin the process to this CPU."),
     ]):
         f = opt(f)
-    return f
+    return _security_options(f)
 
 
 def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...],
-              out: Path, rt_priority: int | None, no_rt: bool, cpu: int | None) -> dict:
+              out: Path, rt_priority: int | None, no_rt: bool, cpu: int | None, key_file: Path | None,
+              insecure: bool, encrypt: bool) -> dict:
     from common.shutdown import StopFlag
     from common.udp_endpoint import parse_address
 
@@ -226,8 +273,10 @@ def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | 
     else:
         from cloud_node.runner import run_cloud as run_node
     sc = _node_scenario(scenario, overrides)
+    security = _security(key_file, insecure, encrypt)
+    bind_addr, peer_addr = parse_address(bind, "--bind"), parse_address(peer, "--peer")
     stop = StopFlag().install()
-    return run_node(sc, bind=parse_address(bind, "--bind"), peer=parse_address(peer, "--peer"),
+    return run_node(sc, bind=bind_addr, peer=peer_addr, security=security,
                     duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
                     rt_priority=None if no_rt else (rt_priority or _RT_PRIORITY[kind]), cpu=cpu)
 
@@ -279,6 +328,7 @@ def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cl
         return
     import time as _time
 
+    from common.node_report import NO_CLEAN_EXIT
     from common.realtime import try_realtime
     from common.shutdown import StopFlag
     from common.summary import write_summary
@@ -302,14 +352,15 @@ def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cl
     shim.spin_ns = SPIN_FIFO_NS if realtime["policy"] == "SCHED_FIFO" else SPIN_NS
     until = _time.monotonic_ns() + int(duration * 1e9) if duration else None
     out.mkdir(parents=True, exist_ok=True)
+    ident = {"node": "netem", "up_spec": up, "down_spec": down, "seed": seed}
+    write_summary(out / "summary.json", {**ident, "ended": NO_CLEAN_EXIT})  # what a kill -9 leaves
     (out / "ready").touch()
     try:
         shim.run(until_ns=until, stop=stop)
     finally:
         shim.close()
-    out.mkdir(parents=True, exist_ok=True)
-    summary = {"node": "netem", "up_spec": up, "down_spec": down, "seed": seed,
-               "ended": f"signal {stop.reason}" if stop() else "duration", "realtime": realtime, **shim.summary()}
+    summary = {**ident, "ended": f"signal {stop.reason}" if stop() else "duration", "realtime": realtime,
+               **shim.summary()}
     write_summary(out / "summary.json", summary)
     click.echo(f"netem: up {summary['up']['in']} in / {summary['up']['out']} out, down {summary['down']['in']} in / "
                f"{summary['down']['out']} out -> {out / 'summary.json'}")
@@ -346,6 +397,19 @@ def netem_set(control: str, up: str | None, down: str | None) -> None:
 
 @main.command(epilog="""\b
 Examples:
+  tdpa keygen ~/.config/tdpa.key
+  TDPA_KEY_FILE=~/.config/tdpa.key tdpa robot fr3-circle --bind 0.0.0.0:47000 --peer cloud-host:47001 --out runs/r""")
+@click.argument("file", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--force", is_flag=True, help="Replace an existing file.")
+def keygen(file: Path, force: bool) -> None:
+    """Write a fresh 256-bit pre-shared key to FILE (mode 0600) for --key-file."""
+    from common.keyfile import generate_key, write_key
+
+    click.echo(f"wrote {write_key(file, generate_key(), overwrite=force)} (copy it to the other machine privately)")
+
+
+@main.command(epilog="""\b
+Examples:
   tdpa run fr3-circle --duration 20 --netem "delay 40ms 2ms loss 3%"
   tdpa run planar-fig5 --duration 5 --base-port 48000 --out runs/planar-real""")
 @click.argument("scenario")
@@ -360,12 +424,14 @@ Examples:
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key in every node.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/SCENARIO-real); robot/, cloud/, netem/ below it.")
+@_security_options
 def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: str, base_port: int,
-        overrides: tuple[str, ...], out: Path | None) -> None:
+        overrides: tuple[str, ...], out: Path | None, key_file: Path | None, insecure: bool, encrypt: bool) -> None:
     """Launch the robot node, the cloud node and optionally the netem shim as OS processes on loopback.
 
     Waits for them, merges their logs and prints one report; Ctrl-C or SIGTERM stops all of them
-    cleanly, and each still writes its log and summary.
+    cleanly, and each still writes its log and summary. Without --key-file the nodes get a fresh
+    key, made for this run and deleted after it.
     """
     from netem.spec import parse_spec
     from tdpa.launcher import launch
@@ -375,9 +441,11 @@ def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: s
     sc = load_scenario(scenario, overrides=sets)  # fail here, not in three children
     if netem_spec:
         parse_spec(netem_spec)
+    if key_file is not None or insecure:
+        _security(key_file, insecure, encrypt)  # a bad key file fails here, not in two children
     out = out or Path("runs") / f"{sc.scenario.name}-real"
     summary = launch(sc, scenario, list(overrides), base=base_port, duration=duration, out=out, netem=netem_spec,
-                     backend=delay_backend)
+                     backend=delay_backend, key_file=key_file, insecure=insecure, encrypt=encrypt)
     click.echo(run_report(out, summary))
 
 

@@ -1,23 +1,32 @@
 """``tdpa run``: robot, cloud and (optionally) the netem shim as separate OS processes on loopback.
 
 Ports from ``base``: robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing), and the
-shim's control socket P+4 (``tdpa netem set``). Without a shim the nodes talk directly. SIGINT or SIGTERM to the launcher is passed on as SIGTERM; every child
-finishes its log and summary. Afterwards the launcher merges the two logs (same host clock) into the
-run's tracking and passivity figures, on the lockstep definitions.
+shim's control socket P+4 (``tdpa netem set``). Without a shim the nodes talk directly. SIGINT or
+SIGTERM to the launcher is passed on as SIGTERM; every child finishes its log and summary. A child
+that dies without a clean exit (kill -9, a crash) keeps its start-up summary, which the launcher marks
+with the signal, and its streamed ``log.part``. Afterwards the launcher merges the two logs (same host
+clock) into the run's tracking and passivity figures, on the lockstep definitions.
+
+Authentication: the nodes get ``--key-file``; without one, a fresh key in a private temporary file
+that is deleted when the run ends.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
 from common.config import Scenario
 from common.errors import ConfigError, LocalError
+from common.keyfile import generate_key, write_key
+from common.node_report import NO_CLEAN_EXIT
 from common.summary import write_summary
 from tdpa.merge import merged_figures
 
@@ -25,10 +34,11 @@ HOST = "127.0.0.1"
 
 
 def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
-                  netem: str | None) -> dict[str, list[str]]:
-    """The command line of each child process (``netem``: the shim's spec, None for no shim)."""
+                  netem: str | None, security_args: list[str]) -> dict[str, list[str]]:
+    """The command line of each child process (``netem``: the shim's spec, None for no shim;
+    ``security_args``: the nodes' --key-file / --encrypt / --insecure)."""
     me = [sys.executable, "-m", "tdpa"]
-    sets = [x for o in overrides for x in ("--set", o)]
+    sets = [x for o in overrides for x in ("--set", o)] + security_args
     robot_peer = base + 2 if netem else base + 1
     cloud_peer = base + 3 if netem else base
     cmds = {
@@ -48,6 +58,19 @@ def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duratio
     return cmds
 
 
+def mark_unclean_exit(summary_path: Path, exit_code: int | None) -> None:
+    """A child's start-up summary (it never reached its clean end) gets the reason: the signal or the code."""
+    if not summary_path.is_file():
+        return
+    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    if summary.get("ended") != NO_CLEAN_EXIT:
+        return
+    how = (f"killed by {signal.Signals(-exit_code).name}" if exit_code is not None and exit_code < 0
+           else f"exited with code {exit_code} before its clean end")
+    summary["ended"] = f"{how}: no clean exit; the log is the streamed log.part (at most 1 s lost)"
+    write_summary(summary_path, summary)
+
+
 def _wait_ready(dirs: list[Path], procs: dict[str, subprocess.Popen], timeout_s: float = 60.0) -> None:
     """Until every folder has its 'ready' file (or a child died, or the time is up)."""
     deadline = time.monotonic() + timeout_s
@@ -58,7 +81,8 @@ def _wait_ready(dirs: list[Path], procs: dict[str, subprocess.Popen], timeout_s:
 
 
 def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
-           netem: str | None, backend: str = "shim") -> dict[str, Any]:
+           netem: str | None, backend: str = "shim", key_file: Path | None = None, insecure: bool = False,
+           encrypt: bool = False) -> dict[str, Any]:
     """Start the children, wait for them, forward signals, merge the logs; return the run summary.
 
     backend "shim": the netem shim process carries the impairment; "tc": the kernel's netem on ``lo``,
@@ -73,8 +97,17 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
         ok, what, tc_root = detect_support()
         if not ok:
             raise ConfigError(f"--delay-backend tc: {what}")
+    temp_key = None
+    if insecure:
+        security_args = ["--insecure"]
+    else:
+        if key_file is None:
+            fd, name = tempfile.mkstemp(prefix="tdpa-run-", suffix=".key")  # mode 0600
+            os.close(fd)
+            temp_key = key_file = write_key(Path(name), generate_key(), overwrite=True)
+        security_args = ["--key-file", str(key_file)] + (["--encrypt"] if encrypt else [])
     cmds = node_commands(scenario_arg, overrides, base=base, duration=duration, out=out,
-                         netem=None if use_tc else netem)
+                         netem=None if use_tc else netem, security_args=security_args)
     procs: dict[str, subprocess.Popen] = {}
     interrupted = []
 
@@ -109,9 +142,13 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
     finally:
         if use_tc:
             run_commands(clear_commands("lo"), ignore_errors=True)  # even after Ctrl-C
+        if temp_key is not None:
+            temp_key.unlink(missing_ok=True)
         for s, handler in old.items():
             signal.signal(s, handler)
     codes = {name: p.returncode for name, p in procs.items()}
+    for name, code in codes.items():
+        mark_unclean_exit(out / name / "summary.json", code)
     if any(not (out / name / "summary.json").is_file() for name in procs):
         errors = {n: (out / f"{n}.stderr").read_text(errors="replace")[-2000:] for n in procs}
         raise LocalError(f"a node wrote no summary (exit codes {codes}); stderr tails: {errors}")

@@ -15,6 +15,7 @@ from typing import Any, Callable
 
 from cloud_node.core import CloudCore
 from common.config import Scenario
+from common.envelope import lockstep_security
 from common.errors import ConfigError
 from common.runlog import RunLog
 from common.summary import PASSIVITY_TOL_J, tracking_summary, write_summary
@@ -49,8 +50,10 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     plant = MujocoPlant.from_scenario(scenario)
     if abs(plant.ts - ts) > 1e-12:
         raise ConfigError(f"scenario.ts_s = {ts} differs from the model's timestep {plant.ts}")
-    robot = RobotCore.from_scenario(scenario, plant.damping)
-    cloud = CloudCore.from_scenario(scenario)
+    # authenticated as in the real runtime, with a key and session ids fixed by the seed (deterministic)
+    security = lockstep_security(seed)
+    robot = RobotCore.from_scenario(scenario, plant.damping, security, session=1)
+    cloud = CloudCore.from_scenario(scenario, security, session=2)
     if cloud.n != plant.n:
         raise ConfigError(f"MuJoCo sees {plant.n} joints, Pinocchio {cloud.n}")
     base = str(Path(scenario.source).parent) if scenario.source else None
@@ -156,7 +159,6 @@ def _packets(up: VirtualChannel, down: VirtualChannel, robot: RobotCore, cloud: 
     per = {}
     for name, ch, rx in (("up", up, cloud.rx.counters), ("down", down, robot.rx.counters)):
         per[name] = {"sent": ch.counters.sent, "delivered": ch.counters.delivered, "lost": ch.counters.lost,
-                     "duplicated": ch.counters.duplicated, "in_flight": ch.in_flight,
-                     "stale": rx.stale, "duplicate": rx.duplicate, "malformed": rx.malformed}
+                     "duplicated": ch.counters.duplicated, "in_flight": ch.in_flight, **rx.dropped()}
     total = {key: per["up"][key] + per["down"][key] for key in per["up"]}
     return {**total, **per}

@@ -40,6 +40,14 @@ def find_free_base() -> int:
 
 
 @pytest.fixture
+def key_file(tmp_path):
+    """A fresh pre-shared key file, as `tdpa keygen` writes it."""
+    from common.keyfile import generate_key, write_key
+
+    return write_key(tmp_path / "test.key", generate_key())
+
+
+@pytest.fixture
 def free_base():
     """A function returning a fresh free base port P (P..P+4 free)."""
     return find_free_base

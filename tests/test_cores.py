@@ -1,4 +1,5 @@
-"""The two sans-IO cores on hand-made packets: session start, hold-last, stale, duplicate, malformed."""
+"""The two sans-IO cores on hand-made packets: session start, hold-last, stale, replays, hostile
+datagrams, and the session rules when a peer restarts."""
 
 from __future__ import annotations
 
@@ -6,62 +7,105 @@ import numpy as np
 import pytest
 
 from cloud_node.core import CloudCore
-from common.codec import CommandPacket, Decoder, StatePacket, encode
+from common.codec import CommandPacket, StatePacket, encode, max_payload
+from common.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security
 from robot_node.core import RobotCore
 
 Z = np.zeros(2)
+SEC = Security("mac", bytes(range(32)))
+ROBOT, CLOUD = 0x1111, 0x2222  # the session ids of the cores under test
 
 
-def _cmd(seq: int, tau, e_in: float = 0.0) -> bytes:
-    return encode(CommandPacket(seq, seq * 1000, -1, -1, e_in, np.asarray(tau, dtype=float)))
+def _robot(planar, session: int = ROBOT) -> RobotCore:
+    return RobotCore.from_scenario(planar, np.array([0.5, 0.5]), SEC, session)
 
 
-def _state(seq: int, q, dq, e_in: float = 0.0) -> bytes:
-    return encode(StatePacket(seq, seq * 1000, -1, -1, e_in, np.asarray(dq, float), np.asarray(q, float)))
+def _cloud(planar, session: int = CLOUD) -> CloudCore:
+    return CloudCore.from_scenario(planar, SEC, session)
+
+
+def _cmd(seq: int, tau, e_in: float = 0.0, *, cloud: int = CLOUD, to: int = ROBOT, sec: Security = SEC) -> bytes:
+    """A command as a cloud process with session ``cloud`` sends it to robot session ``to``."""
+    payload = encode(CommandPacket(seq, seq * 1000, -1, -1, e_in, np.asarray(tau, dtype=float)))
+    return Envelope(ROLE_CLOUD, sec, cloud, max_payload=max_payload(2)).seal(payload, seq=seq, peer=to)
+
+
+def _state(seq: int, q, dq, e_in: float = 0.0, *, robot: int = ROBOT, to: int = 0) -> bytes:
+    """A state as a robot process with session ``robot`` sends it, in session with cloud ``to``."""
+    payload = encode(StatePacket(seq, seq * 1000, -1, -1, e_in, np.asarray(dq, float), np.asarray(q, float)))
+    return Envelope(ROLE_ROBOT, SEC, robot, max_payload=max_payload(2)).seal(payload, seq=seq, peer=to)
+
+
+def _open(data: bytes, role: int, session: int):
+    """What the peer reads out of a core's datagram: (frame, decoded packet)."""
+    from common.codec import Decoder
+
+    frame = Envelope(role, SEC, session, max_payload=max_payload(2)).open(data)
+    return frame, Decoder(2).decode(frame.payload)
 
 
 def test_robot_applies_nothing_before_the_first_command_and_sends_state(planar) -> None:
-    robot = RobotCore.from_scenario(planar, np.array([0.5, 0.5]))
+    robot = _robot(planar)
     out = robot.step(now_ns=0, inbox=[], q=np.array([0.1, 0.2]), dq=Z)
     np.testing.assert_array_equal(out.tau, Z)
-    pkt = Decoder(2).decode(out.outbox[0])
+    frame, pkt = _open(out.outbox[0], ROLE_CLOUD, CLOUD)
+    assert (frame.sender, frame.peer) == (ROBOT, 0)  # in session with no cloud yet
     assert isinstance(pkt, StatePacket) and pkt.seq == 0
     np.testing.assert_array_equal(pkt.q, [0.1, 0.2])
 
 
-def test_robot_holds_last_and_ignores_stale_duplicate_and_garbage(planar) -> None:
-    robot = RobotCore.from_scenario(planar, np.array([0.5, 0.5]))
+def test_robot_holds_last_and_drops_stale_replayed_and_garbage(planar) -> None:
+    robot = _robot(planar)
     robot.step(now_ns=0, inbox=[_cmd(5, [1.0, 2.0], e_in=3.0)], q=Z, dq=Z)
     out = robot.step(now_ns=1, inbox=[_cmd(4, [9.0, 9.0], e_in=1.0), _cmd(5, [8.0, 8.0]), b"\x00garbage"],
                      q=Z, dq=Z)
     np.testing.assert_array_equal(out.tau, [1.0, 2.0])  # dq = 0: no PC action, tau_r = tau_d
     c = robot.rx.counters
-    assert (c.received, c.fresh, c.stale, c.duplicate, c.malformed) == (4, 1, 1, 1, 1)
+    assert (c.received, c.fresh, c.stale, c.replayed, c.bad_version) == (4, 1, 1, 1, 1)
     assert robot.port.e_peer == 3.0  # running max, the stale packet's 1.0 did not lower it
-    echo = Decoder(2).decode(out.outbox[0])
-    assert (echo.echo_seq, echo.echo_t_ns) == (5, 5000)
+    frame, echo = _open(out.outbox[0], ROLE_CLOUD, CLOUD)
+    assert (echo.echo_seq, echo.echo_t_ns, frame.peer) == (5, 5000, CLOUD)
 
 
-def test_robot_rejects_a_state_packet_as_malformed(planar) -> None:
-    robot = RobotCore.from_scenario(planar, np.array([0.5, 0.5]))
-    robot.step(now_ns=0, inbox=[_state(0, Z, Z)], q=Z, dq=Z)
-    assert robot.rx.counters.malformed == 1 and "expected CommandPacket" in robot.rx.last_error
+@pytest.mark.parametrize(("datagram", "reason"), [
+    (_state(0, Z, Z), "wrong_role"),  # a robot's own kind of packet, e.g. reflected back at it
+    (_cmd(0, Z, sec=Security("mac", bytes(32))), "forged"),  # another key
+    (_cmd(0, Z, sec=Security("insecure")), "unauthenticated"),
+    (_cmd(0, Z, to=0x9999), "other_session"),  # computed for another robot process
+    (_cmd(0, Z)[:-1], "truncated"),
+    (_cmd(0, Z)[:-1] + bytes([_cmd(0, Z)[-1] ^ 1]), "forged"),  # one bit of the tag
+    (b"\xa1" + bytes(5000), "oversize"),
+])
+def test_robot_drops_hostile_datagrams_under_their_reason(planar, datagram: bytes, reason: str) -> None:
+    robot = _robot(planar)
+    out = robot.step(now_ns=0, inbox=[datagram], q=Z, dq=np.array([0.2, 0.0]))
+    assert robot.state == "waiting" and robot.rx.counters.fresh == 0
+    assert robot.rx.counters.dropped()[reason] == 1 and sum(robot.rx.counters.dropped().values()) == 1
+    np.testing.assert_allclose(out.tau, [-1.0, 0.0])  # local damping only
+
+
+def test_an_authenticated_but_wrong_kind_of_payload_is_malformed(planar) -> None:
+    robot = _robot(planar)
+    payload = encode(StatePacket(0, 0, -1, -1, 0.0, Z, Z))
+    datagram = Envelope(ROLE_CLOUD, SEC, CLOUD, max_payload=max_payload(2)).seal(payload, seq=0, peer=ROBOT)
+    robot.step(now_ns=0, inbox=[datagram], q=Z, dq=Z)
+    assert robot.rx.counters.malformed == 1 and "expected a CommandPacket" in robot.rx.last_error
 
 
 def test_cloud_idles_until_the_first_state_then_starts_at_the_robot_position(planar) -> None:
-    cloud = CloudCore.from_scenario(planar)
+    cloud = _cloud(planar)
     assert cloud.step(now_ns=0, inbox=[]).outbox == []
     out = cloud.step(now_ns=1, inbox=[_state(0, [0.6, -1.2], Z)])
     np.testing.assert_allclose(cloud.q_c, [0.6, -1.2])  # dq_rd = 0, tau_prev = 0: q_c stays
-    cmd = Decoder(2).decode(out.outbox[0])
-    assert isinstance(cmd, CommandPacket) and np.abs(cmd.tau).max() > 0  # the point is far away
+    frame, cmd = _open(out.outbox[0], ROLE_ROBOT, ROBOT)
+    assert frame.peer == ROBOT and isinstance(cmd, CommandPacket) and np.abs(cmd.tau).max() > 0
     before = cloud.q_c.copy()
     cloud.step(now_ns=2, inbox=[])  # loss: hold-last velocity (zero) keeps q_c
     np.testing.assert_allclose(cloud.q_c, before)
 
 
 def test_session_safe_mode_and_return(planar) -> None:
-    robot = RobotCore.from_scenario(planar, np.array([0.5, 0.5]))
+    robot = _robot(planar)
     dq = np.array([0.2, -0.1])
     out = robot.step(now_ns=0, inbox=[], q=Z, dq=dq)
     np.testing.assert_allclose(out.tau, -5.0 * dq)  # waiting: local damping only
@@ -69,7 +113,7 @@ def test_session_safe_mode_and_return(planar) -> None:
     robot.step(now_ns=1, inbox=[_cmd(0, [1.0, 1.0], e_in=0.5)], q=Z, dq=dq)
     assert robot.state == "active" and robot.session_cycle == 1
     for k in range(19):  # 19 cycles without a fresh command: still active, hold-last
-        out = robot.step(now_ns=2 + k, inbox=[_cmd(0, [9.0, 9.0])], q=Z, dq=Z)  # a duplicate is not fresh
+        out = robot.step(now_ns=2 + k, inbox=[_cmd(0, [9.0, 9.0])], q=Z, dq=Z)  # a replay is not fresh
         assert robot.state == "active"
     np.testing.assert_allclose(out.tau, [1.0, 1.0])
     out = robot.step(now_ns=30, inbox=[], q=Z, dq=dq)  # the 20th: safe mode
@@ -87,8 +131,54 @@ def test_session_safe_mode_and_return(planar) -> None:
     assert robot.command_success_rate() == pytest.approx(2 / 23)  # cycles 1..23 of the session
 
 
+def test_a_restarted_cloud_starts_a_new_session_with_zero_energies(planar) -> None:
+    robot = _robot(planar)
+    dq = np.array([0.3, 0.0])
+    robot.step(now_ns=0, inbox=[_cmd(0, [1.0, 0.0], e_in=50.0)], q=Z, dq=dq)
+    for k in range(1, 30):  # the old cloud is gone: safe mode after 20 cycles
+        robot.step(now_ns=k, inbox=[], q=Z, dq=dq)
+    assert robot.state == "safe" and robot.port.e_peer == 50.0
+    late = _cmd(1, [5.0, 0.0], e_in=60.0)  # the old cloud's last packet, delayed in the network
+    robot.step(now_ns=30, inbox=[_cmd(0, [0.0, 0.0], cloud=0x3333, to=0x9999)], q=Z, dq=dq)
+    assert robot.state == "safe"  # a new cloud, but not yet talking to us: no session yet
+    robot.step(now_ns=31, inbox=[_cmd(0, [1.0, 0.0], e_in=0.0, cloud=0x3333)], q=Z, dq=dq)
+    assert robot.state == "active" and robot.cloud_session == 0x3333
+    assert robot.port.e_peer == 0.0  # the old cloud's 50 J are not credited in the new session
+    # with nothing credited, the PC dissipates what the command would inject: tau_r = tau_d - alpha dq
+    out = robot.step(now_ns=32, inbox=[_cmd(1, [1.0, 0.0], e_in=0.0, cloud=0x3333)], q=Z, dq=dq)
+    assert robot.port.w >= 0.0 and out.tau[0] < 1.0
+    robot.step(now_ns=33, inbox=[late], q=Z, dq=dq)
+    assert robot.rx.counters.other_session == 2 and robot.port.e_peer == 0.0  # the retired session's
+    assert [e["event"] for e in robot.events] == ["enter", "new session", "exit"]
+    frame, _ = _open(robot.step(now_ns=34, inbox=[], q=Z, dq=dq).outbox[0], ROLE_CLOUD, 0x3333)
+    assert frame.peer == 0x3333
+
+
+def test_cloud_credits_robot_energy_only_once_the_robot_talks_to_it(planar) -> None:
+    cloud = _cloud(planar)
+    cloud.step(now_ns=0, inbox=[_state(0, [0.6, -1.2], Z, e_in=40.0, to=0x7777)])  # for an old cloud
+    assert cloud.started and cloud.port.e_peer == 0.0
+    cloud.step(now_ns=1, inbox=[_state(1, [0.6, -1.2], Z, e_in=0.2, to=CLOUD)])
+    assert cloud.port.e_peer == 0.2
+
+
+def test_a_restarted_robot_starts_a_new_cloud_session(planar) -> None:
+    cloud = _cloud(planar)
+    for k in range(5):
+        cloud.step(now_ns=k, inbox=[_state(k, [0.6, -1.2], [0.1, 0.0], e_in=1.0 + k, to=CLOUD)])
+    assert cloud.port.e_peer == 5.0 and not np.allclose(cloud.q_c, [0.6, -1.2])
+    out = cloud.step(now_ns=10, inbox=[_state(0, [0.1, 0.2], Z, robot=0x4444)])
+    assert cloud.robot_session == 0x4444 and cloud.port.e_peer == 0.0
+    np.testing.assert_allclose(cloud.q_c, [0.1, 0.2])  # q_c = q_r of the new robot
+    frame, cmd = _open(out.outbox[0], ROLE_ROBOT, 0x4444)
+    assert frame.peer == 0x4444 and cmd.e_in == cloud.port.e_in
+    cloud.step(now_ns=11, inbox=[_state(5, [0.6, -1.2], Z, e_in=9.0, to=CLOUD)])  # the old robot's late packet
+    assert cloud.rx.counters.other_session == 1 and cloud.port.e_peer == 0.0
+    assert [e["event"] for e in cloud.events] == ["new session"]
+
+
 def test_cloud_idles_when_the_robot_is_lost_and_resumes(planar) -> None:
-    cloud = CloudCore.from_scenario(planar)
+    cloud = _cloud(planar)
     assert cloud.step(now_ns=0, inbox=[_state(0, [0.6, -1.2], [0.1, 0.0])]).outbox
     q_c = cloud.q_c.copy()
     outs = [cloud.step(now_ns=k, inbox=[]).outbox for k in range(1, 21)]

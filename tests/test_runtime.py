@@ -81,28 +81,29 @@ def test_with_the_shim_at_20ms_and_3_percent_loss(tmp_path, free_base) -> None:
     assert robot["packets"]["lost_est"] > 50
 
 
-def _node(kind: str, base: int, out: Path, duration: float) -> subprocess.Popen:
+def _node(kind: str, base: int, out: Path, duration: float, key: Path) -> subprocess.Popen:
     me, peer = (base, base + 1) if kind == "robot" else (base + 1, base)
     return subprocess.Popen(_tdpa(kind, "fr3-circle", "--bind", f"127.0.0.1:{me}", "--peer", f"127.0.0.1:{peer}",
-                                  "--duration", str(duration), "--out", str(out / kind), *FR3),
+                                  "--duration", str(duration), "--out", str(out / kind), "--key-file", str(key),
+                                  *FR3),
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
-def test_start_order_cloud_one_second_after_the_robot(tmp_path, free_base) -> None:
+def test_start_order_cloud_one_second_after_the_robot(tmp_path, free_base, key_file) -> None:
     base = free_base()
-    robot = _node("robot", base, tmp_path, 6.0)
+    robot = _node("robot", base, tmp_path, 6.0, key_file)
     time.sleep(1.0 + 1.5)  # 1.5 s: the robot's own start-up (model loading) before its loop runs
-    cloud = _node("cloud", base, tmp_path, 6.0)
+    cloud = _node("cloud", base, tmp_path, 6.0, key_file)
     assert robot.wait(timeout=60) == 0 and cloud.wait(timeout=60) == 0
     r = _summary(tmp_path / "robot")
     assert r["session"]["established"] and r["session"]["start_cycle"] > 500  # waited, under local damping
     assert r["stable"] and r["passivity_ok"] and r["safe_mode"]["entered"] == 0
 
 
-def test_cloud_killed_mid_run_robot_enters_safe_mode(tmp_path, free_base) -> None:
+def test_cloud_killed_mid_run_robot_enters_safe_mode(tmp_path, free_base, key_file) -> None:
     base = free_base()
-    cloud = _node("cloud", base, tmp_path, 30.0)
-    robot = _node("robot", base, tmp_path, 6.0)
+    cloud = _node("cloud", base, tmp_path, 30.0, key_file)
+    robot = _node("robot", base, tmp_path, 6.0, key_file)
     time.sleep(1.5 + 2.5)  # start-up, then 2.5 s of control
     cloud.send_signal(signal.SIGKILL)
     cloud.wait(timeout=10)

@@ -38,16 +38,21 @@ class CartesianImpedance:
         self.k6 = np.concatenate([np.asarray(kp, dtype=float).reshape(3), np.full(3, ko)])
         self.d6 = np.concatenate([np.asarray(kd, dtype=float).reshape(3), np.full(3, do)])
         self.kn, self.dn = kn, dn
-        self.tank, self.tank_max, self.ts = tank_init, tank_max, ts_s
+        self.tank_init, self.tank_max, self.ts = tank_init, tank_max, ts_s
+        self.reset()
+        self._err = np.zeros(6)
+        self._vel_ref = np.zeros(6)
+        self._reg = _LAMBDA2 * np.eye(6)
+        self._eye = np.eye(model.n)
+
+    def reset(self) -> None:
+        """As constructed: a full tank; orientation and posture references taken at the next compute."""
+        self.tank = self.tank_init
         self.gamma = 1.0
         self.r_ref: np.ndarray | None = None
         self.q_n: np.ndarray | None = None
         self.x = np.zeros(3)
         self.damping_power = 0.0
-        self._err = np.zeros(6)
-        self._vel_ref = np.zeros(6)
-        self._reg = _LAMBDA2 * np.eye(6)
-        self._eye = np.eye(model.n)
 
     @classmethod
     def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianImpedance":

@@ -24,6 +24,10 @@ class CartesianPD:
         self.kd = np.zeros(3)
         self.kp[rows] = np.asarray(kp, dtype=float).reshape(len(axes))
         self.kd[rows] = np.asarray(kd, dtype=float).reshape(len(axes))
+        self.reset()
+
+    def reset(self) -> None:
+        """As constructed (the PD law keeps no state besides its last outputs)."""
         self.x = np.zeros(3)
         self.damping_power = 0.0
 

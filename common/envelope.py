@@ -1,0 +1,179 @@
+"""The authenticated frame around every packet: who sent it, for which session, and a keyed MAC.
+
+Wire format (little-endian), in front of the codec's msgpack payload::
+
+    version u8 (0xA1) | flags u8 | body length u16 | sender session u64 | peer session u64 | seq u64
+    body (payload, or ChaCha20-Poly1305 ciphertext with its 16-byte tag) | MAC tag (16 bytes, mac mode)
+
+flags: bits 0-1 the sender's role (1 robot, 2 cloud), bit 2 MAC, bit 3 encrypted. A session id is a
+random u64 drawn by each node process at start; the peer session is the id of the peer incarnation
+the sender is talking to (0: none yet). The whole header is authenticated.
+
+Keys: every sender session gets its own key, ``BLAKE2b(key=K, "tdpa-cloud/v1" | role | session)``, so
+that a restarted node (seq from 0 again) never reuses a nonce, and a MAC from one session never
+verifies in another. MAC: keyed BLAKE2b-128 over header and body.
+
+``Envelope.open`` never raises: it returns the frame or the reason it was dropped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+import struct
+from dataclasses import dataclass, field
+from typing import Literal, NamedTuple
+
+from common.errors import ConfigError
+
+VERSION = 0xA1
+ROLE_ROBOT, ROLE_CLOUD = 1, 2
+ROLE_NAMES = {ROLE_ROBOT: "robot", ROLE_CLOUD: "cloud"}
+FLAG_MAC, FLAG_ENCRYPT = 0x04, 0x08
+_MODE_FLAGS = {"insecure": 0, "mac": FLAG_MAC, "encrypt": FLAG_ENCRYPT}
+_HEADER = struct.Struct("<BBHQQQ")
+HEADER_BYTES = _HEADER.size  # 28
+TAG_BYTES = 16
+MAX_UDP_PAYLOAD = 65507
+Mode = Literal["insecure", "mac", "encrypt"]
+MODES: tuple[str, ...] = tuple(_MODE_FLAGS)
+
+
+@dataclass(frozen=True)
+class Security:
+    """``mode``: insecure (no MAC), mac (authenticated, default) or encrypt (ChaCha20-Poly1305);
+    ``key``: the 32-byte pre-shared key (not for insecure)."""
+
+    mode: Mode = "mac"
+    key: bytes | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.mode not in _MODE_FLAGS:
+            raise ConfigError(f"security mode '{self.mode}' is not one of {', '.join(MODES)}")
+        if self.mode != "insecure" and (self.key is None or len(self.key) != 32):
+            raise ConfigError(f"security mode '{self.mode}' needs a 32-byte key (tdpa keygen FILE, --key-file FILE)")
+        if self.mode == "encrypt":
+            _aead_class()  # fail at start-up, not at the first packet
+
+
+def new_session_id() -> int:
+    """A random, non-zero u64 for this process's session."""
+    return secrets.randbits(64) or 1
+
+
+def lockstep_security(seed: int) -> Security:
+    """MAC mode with a key fixed by ``seed``: the simulation runs the real framing, deterministically."""
+    return Security("mac", hashlib.blake2b(f"tdpa lockstep {seed}".encode(), digest_size=32).digest())
+
+
+class Frame(NamedTuple):
+    """An authenticated frame: the sender's and its peer's session ids, seq, the codec payload."""
+
+    sender: int
+    peer: int
+    seq: int
+    payload: bytes
+
+
+def _aead_class():
+    try:
+        from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
+    except ImportError:
+        raise ConfigError("--encrypt needs the 'cryptography' package: pip install 'tdpa-cloud[encrypt]'") from None
+    return ChaCha20Poly1305
+
+
+class Envelope:
+    """Seals this node's packets and opens the peer's.
+
+    role: this node's role (ROLE_ROBOT or ROLE_CLOUD); session: this process's session id (u64, != 0);
+    max_payload: the longest codec payload the peer can legitimately send [bytes]; longer frames are
+    dropped as oversize before any other work.
+    """
+
+    def __init__(self, role: int, security: Security, session: int, *, max_payload: int) -> None:
+        if role not in ROLE_NAMES:
+            raise ValueError(f"role must be one of {sorted(ROLE_NAMES)}, got {role}")
+        if not 0 < session < 1 << 64:
+            raise ValueError(f"session id must be a non-zero u64, got {session}")
+        self.role = role
+        self.peer_role = ROLE_CLOUD if role == ROLE_ROBOT else ROLE_ROBOT
+        self.security = security
+        self.session = session
+        self._mode_flags = _MODE_FLAGS[security.mode]
+        self._flags = role | self._mode_flags
+        extra = TAG_BYTES if security.mode != "insecure" else 0
+        self.max_datagram = HEADER_BYTES + max_payload + extra
+        self._tag_bytes = TAG_BYTES if security.mode == "mac" else 0
+        self._own_key = self._session_key(role, session)
+        self._own_aead = self._aead(self._own_key)
+        self._peer_keys: dict[int, tuple[bytes, object]] = {}  # verified peer sessions -> key, AEAD
+
+    def _session_key(self, role: int, session: int) -> bytes:
+        if self.security.key is None:
+            return b""
+        return hashlib.blake2b(b"tdpa-cloud/v1" + bytes([role]) + session.to_bytes(8, "little"),
+                               key=self.security.key, digest_size=32).digest()
+
+    def _aead(self, key: bytes):
+        return _aead_class()(key) if self.security.mode == "encrypt" else None
+
+    def seal(self, payload: bytes, *, seq: int, peer: int) -> bytes:
+        """The datagram for ``payload`` with sequence number ``seq``, addressed to peer session ``peer``."""
+        mode = self.security.mode
+        body_len = len(payload) + (TAG_BYTES if mode == "encrypt" else 0)
+        header = _HEADER.pack(VERSION, self._flags, body_len, self.session, peer, seq)
+        if mode == "mac":
+            return header + payload + hashlib.blake2b(header + payload, key=self._own_key,
+                                                      digest_size=TAG_BYTES).digest()
+        if mode == "encrypt":
+            return header + self._own_aead.encrypt(_nonce(seq), payload, header)
+        return header + payload
+
+    def open(self, data: bytes) -> Frame | str:
+        """The frame in ``data``, or the reason it is dropped (see :data:`common.receiver.REASONS`)."""
+        n = len(data)
+        if n > self.max_datagram:
+            return "oversize"
+        if n and data[0] != VERSION:
+            return "bad_version"
+        if n < HEADER_BYTES:
+            return "truncated"
+        _, flags, body_len, sender, peer, seq = _HEADER.unpack_from(data)
+        if flags & 0xF0:
+            return "malformed"
+        mode_flags = flags & (FLAG_MAC | FLAG_ENCRYPT)
+        if mode_flags != self._mode_flags:
+            return "unauthenticated" if mode_flags == 0 else "mode_mismatch"
+        if n != HEADER_BYTES + body_len + self._tag_bytes:
+            return "truncated"
+        if flags & 0x03 != self.peer_role:
+            return "wrong_role"
+        mode = self.security.mode
+        if mode == "insecure":
+            return Frame(sender, peer, seq, data[HEADER_BYTES:])
+        cached = self._peer_keys.get(sender)
+        key, aead = cached if cached else (self._session_key(self.peer_role, sender), None)
+        header = data[:HEADER_BYTES]
+        if mode == "mac":
+            end = n - TAG_BYTES
+            tag = hashlib.blake2b(data[:end], key=key, digest_size=TAG_BYTES).digest()
+            if not hmac.compare_digest(tag, data[end:]):
+                return "forged"
+            payload = data[HEADER_BYTES:end]
+        else:
+            aead = aead or self._aead(key)
+            try:
+                payload = aead.decrypt(_nonce(seq), data[HEADER_BYTES:], header)
+            except Exception:  # cryptography's InvalidTag: altered, forged or another key
+                return "forged"
+        if not cached:
+            if len(self._peer_keys) >= 16:  # a few restarts' worth; authenticated sessions only
+                self._peer_keys.clear()
+            self._peer_keys[sender] = (key, aead)
+        return Frame(sender, peer, seq, payload)
+
+
+def _nonce(seq: int) -> bytes:
+    return b"\0\0\0\0" + seq.to_bytes(8, "little")
