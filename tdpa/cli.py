@@ -326,6 +326,7 @@ def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cl
     """Run the userspace netem shim: a UDP proxy that impairs each direction (see `tdpa netem set`)."""
     if ctx.invoked_subcommand is not None:
         return
+    import os
     import time as _time
 
     from common.node_report import NO_CLEAN_EXIT
@@ -353,7 +354,7 @@ def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cl
     until = _time.monotonic_ns() + int(duration * 1e9) if duration else None
     out.mkdir(parents=True, exist_ok=True)
     ident = {"node": "netem", "up_spec": up, "down_spec": down, "seed": seed}
-    write_summary(out / "summary.json", {**ident, "ended": NO_CLEAN_EXIT})  # what a kill -9 leaves
+    write_summary(out / "summary.json", {**ident, "ended": NO_CLEAN_EXIT, "pid": os.getpid()})  # what a kill -9 leaves
     (out / "ready").touch()
     try:
         shim.run(until_ns=until, stop=stop)

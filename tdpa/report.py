@@ -84,6 +84,9 @@ def run_report(out, run: dict[str, Any]) -> str:
         s = nodes.get(name)
         if not s:
             continue
+        if "loop" not in s:  # the start-up summary of a node that did not end cleanly
+            lines.append(f"  {name}: {s['ended']}")
+            continue
         lp, pk = s["loop"], s["packets"]
         extra = ""
         if name == "robot":
@@ -97,10 +100,12 @@ def run_report(out, run: dict[str, Any]) -> str:
                      f"{lp['period_error_us']['p999']:.0f}/{lp['period_error_us']['max']:.0f} us, compute p99 "
                      f"{lp['compute_us']['p99']:.0f} us, missed {lp['missed_deadlines']} (max run "
                      f"{lp['max_consecutive_missed']}); sent {pk['sent']}, received {pk['received']}, lost ~{pk['lost_est']}, "
-                     f"stale {pk['stale']}, malformed {pk['malformed']}; rtt p50 "
+                     f"stale {pk['stale']}, hostile {pk['hostile']}; rtt p50 "
                      f"{rtt['p50'] if rtt['p50'] is None else round(rtt['p50'], 2)} ms; "
                      f"passivity {'ok' if s['passivity_ok'] else 'VIOLATED'}{extra}")
-    if "netem" in nodes:
+    if "netem" in nodes and "up" not in nodes["netem"]:
+        lines.append(f"  netem: {nodes['netem']['ended']}")
+    elif "netem" in nodes:
         n = nodes["netem"]
         for d in ("up", "down"):
             x = n[d]

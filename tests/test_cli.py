@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import socket
 
 from tdpa.cli import main
 
@@ -30,20 +31,51 @@ def test_diverging_run_exits_zero(runner, tmp_path) -> None:
     assert json.loads((tmp_path / "summary.json").read_text())["stable"] is False
 
 
-def test_bad_inputs_give_one_line_and_exit_2(runner, tmp_path) -> None:
+def test_bad_inputs_give_one_line_and_exit_2(runner, tmp_path, key_file) -> None:
     bad_toml = tmp_path / "bad.toml"
     bad_toml.write_text("[tdpa]\neta = 'x'\n")
+    broken_toml = tmp_path / "broken.toml"
+    broken_toml.write_text("[tdpa\n")
+    open_key = tmp_path / "open.key"
+    open_key.write_text(key_file.read_text())
+    open_key.chmod(0o644)
+    junk_key = tmp_path / "junk.key"
+    junk_key.write_text("hello")
+    junk_key.chmod(0o600)
+    busy = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    busy.bind(("127.0.0.1", 0))
+    node = ["robot", "planar-fig5", "--duration", "1", "--out", str(tmp_path / "r"), "--no-rt"]
+    addrs = ["--bind", "127.0.0.1:47990", "--peer", "127.0.0.1:47991"]
     for args, message in [
         (["sim", "planar-fig5", "--set", "tdpa.etaa=1"], "did you mean 'tdpa.eta'"),
         (["sim", "planar-fig5", "--set", "tdpa.k_pos=-1"], "not Schur"),
         (["sim", "nope"], "no scenario file or preset 'nope'"),
         (["sim", str(bad_toml)], "tdpa.eta = 'x' must be a number"),
+        (["sim", str(broken_toml)], "broken.toml"),
         (["sim", str(tmp_path / "missing.toml")], "does not exist"),
+        (["sim", "planar-fig5", "--bogus"], "No such option"),
+        (["sim", "planar-fig5", "--out", "/proc/no/such/dir"], "/proc/no"),
+        (["sweep", "planar-fig5", "--rtt-ms", "a,b"], "comma-separated list of numbers"),
+        ([*node, *addrs], "--key-file"),
+        ([*node, *addrs, "--key-file", str(open_key)], "chmod 600"),
+        ([*node, *addrs, "--key-file", str(junk_key)], "64 hex digits"),
+        ([*node, *addrs, "--key-file", str(tmp_path / "none.key")], "cannot read key file"),
+        ([*node, *addrs, "--insecure", "--encrypt"], "exclude each other"),
+        ([*node, "--bind", "localhost", "--peer", "127.0.0.1:1", "--key-file", str(key_file)], "--bind 'localhost'"),
+        ([*node, "--bind", "127.0.0.1:70000", "--peer", "127.0.0.1:1", "--key-file", str(key_file)], "1..65535"),
+        ([*node, "--bind", f"127.0.0.1:{busy.getsockname()[1]}", "--peer", "127.0.0.1:1", "--key-file",
+          str(key_file)], "cannot bind"),
+        (["run", "planar-fig5", "--netem", "delay soon"], "soon"),
+        (["run", "planar-fig5", "--key-file", str(open_key)], "chmod 600"),
+        (["keygen", str(key_file)], "exists"),
+        (["netem", "--robot-listen", "127.0.0.1:1"], "missing --to-cloud"),
+        (["netem", "set", "--control", "127.0.0.1:1", "--up", "loss lots"], "lots"),
     ]:
         res = runner.invoke(main, args)
         assert res.exit_code == 2, (args, res.output)
-        assert message in res.output and "Traceback" not in res.output
-        assert len(res.output.strip().splitlines()) == 1
+        assert message in res.output and "Traceback" not in res.output, (args, res.output)
+        assert len(res.output.strip().splitlines()) == 1, (args, res.output)
+    busy.close()
 
 
 def test_bad_variant_is_a_usage_error(runner) -> None:

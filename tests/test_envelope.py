@@ -1,0 +1,114 @@
+"""The authenticated frame, the replay window and key files: every alteration is caught, nothing raises."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from common.codec import StatePacket, encode, max_payload
+from common.envelope import HEADER_BYTES, ROLE_CLOUD, ROLE_ROBOT, Envelope, Frame, Security
+from common.errors import ConfigError
+from common.keyfile import generate_key, read_key, security_from_options, write_key
+from common.replay_window import ReplayWindow
+
+KEY = bytes(range(32))
+MODES = [Security("mac", KEY), Security("encrypt", KEY), Security("insecure")]
+PAYLOAD = encode(StatePacket(7, 123, -1, -1, 0.5, np.arange(7.0), np.ones(7)))
+
+
+def _pair(sec: Security) -> tuple[Envelope, Envelope]:
+    return (Envelope(ROLE_ROBOT, sec, 0xAA, max_payload=max_payload(7)),
+            Envelope(ROLE_CLOUD, sec, 0xBB, max_payload=max_payload(7)))
+
+
+@pytest.mark.parametrize("sec", MODES, ids=lambda s: s.mode)
+def test_seal_then_open_round_trips(sec: Security) -> None:
+    robot, cloud = _pair(sec)
+    data = robot.seal(PAYLOAD, seq=7, peer=0xBB)
+    assert len(data) <= robot.max_datagram
+    assert cloud.open(data) == Frame(0xAA, 0xBB, 7, PAYLOAD)
+    if sec.mode == "encrypt":
+        assert PAYLOAD not in data  # the codec bytes do not travel in clear
+
+
+@pytest.mark.parametrize("sec", MODES[:2], ids=lambda s: s.mode)
+@settings(max_examples=300, deadline=None)
+@given(data=st.data())
+def test_any_change_after_the_fixed_prefix_is_forged(sec: Security, data) -> None:
+    robot, cloud = _pair(sec)
+    frame = bytearray(robot.seal(PAYLOAD, seq=7, peer=0xBB))
+    i = data.draw(st.integers(4, len(frame) - 1))  # session ids, seq, body and tag
+    frame[i] ^= data.draw(st.integers(1, 255))
+    assert cloud.open(bytes(frame)) == "forged"
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.binary(max_size=400))
+def test_open_never_raises_on_random_bytes(blob: bytes) -> None:
+    for sec in MODES:
+        out = _pair(sec)[1].open(blob)
+        assert isinstance(out, (Frame, str))
+        if sec.mode != "insecure":
+            assert not isinstance(out, Frame)  # random bytes never authenticate
+
+
+def test_each_header_check_names_its_reason() -> None:
+    robot, cloud = _pair(MODES[0])
+    good = robot.seal(PAYLOAD, seq=1, peer=0xBB)
+    assert cloud.open(good[:10]) == "truncated" and cloud.open(good[:-3]) == "truncated"
+    assert cloud.open(b"\x01" + good[1:]) == "bad_version"
+    assert cloud.open(good + bytes(cloud.max_datagram)) == "oversize"
+    assert robot.open(good) == "wrong_role"  # reflected back to its sender
+    assert cloud.open(_pair(MODES[2])[0].seal(PAYLOAD, seq=1, peer=0)) == "unauthenticated"
+    assert cloud.open(_pair(MODES[1])[0].seal(PAYLOAD, seq=1, peer=0)) == "mode_mismatch"
+    assert _pair(MODES[2])[1].open(good) == "mode_mismatch"
+    other_key = Envelope(ROLE_ROBOT, Security("mac", bytes(32)), 0xAA, max_payload=max_payload(7))
+    assert cloud.open(other_key.seal(PAYLOAD, seq=1, peer=0xBB)) == "forged"
+
+
+def test_a_mac_of_one_session_does_not_verify_in_another() -> None:
+    robot, cloud = _pair(MODES[0])
+    frame = bytearray(robot.seal(PAYLOAD, seq=1, peer=0xBB))
+    frame[4:12] = (0xAC).to_bytes(8, "little")  # claim another sender session with the same tag
+    assert cloud.open(bytes(frame)) == "forged"
+    assert len(frame) - HEADER_BYTES - len(PAYLOAD) == 16
+
+
+def test_replay_window() -> None:
+    w = ReplayWindow(8)
+    assert [w.admit(s) for s in (5, 3, 3, 5, 6, 2)] == ["newest", "late", "replayed", "replayed", "newest", "late"]
+    assert w.admit(20) == "newest" and w.admit(12) == "too_old" and w.admit(13) == "late"
+    assert w.admit(100) == "newest" and w.admit(99) == "late" and w.admit(100) == "replayed"
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 300), max_size=200))
+def test_replay_window_admits_each_seq_at_most_once(seqs: list[int]) -> None:
+    w = ReplayWindow(64)
+    admitted = [s for s in seqs if w.admit(s) in ("newest", "late")]
+    assert len(admitted) == len(set(admitted))
+
+
+def test_key_files(tmp_path) -> None:
+    path = write_key(tmp_path / "k", generate_key())
+    assert os.stat(path).st_mode & 0o777 == 0o600 and len(read_key(path)) == 32
+    with pytest.raises(ConfigError, match="exists"):
+        write_key(path, generate_key())
+    os.chmod(path, 0o644)
+    with pytest.raises(ConfigError, match="chmod 600"):
+        read_key(path)
+    bad = tmp_path / "bad"
+    bad.write_text("not hex")
+    bad.chmod(0o600)
+    with pytest.raises(ConfigError, match="64 hex digits"):
+        read_key(bad)
+    with pytest.raises(ConfigError, match="cannot read"):
+        read_key(tmp_path / "missing")
+    with pytest.raises(ConfigError, match="--key-file"):
+        security_from_options(None, insecure=False, encrypt=False)
+    with pytest.raises(ConfigError, match="exclude"):
+        security_from_options(None, insecure=True, encrypt=True)
+    assert security_from_options(None, insecure=True, encrypt=False).mode == "insecure"
