@@ -30,6 +30,7 @@ bench: install
 	$(BIN)/tdpa bench lockstep --repeat 5
 	$(BIN)/tdpa bench realtime --duration 60
 	$(BIN)/tdpa bench netem
+	$(BIN)/tdpa bench fuzz --packets 200000 --duration 30
 
 # The README's FR3 table and figures (about 5 minutes on 2 cores).
 sweep: install

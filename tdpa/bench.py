@@ -225,3 +225,32 @@ def netem_bench(*, packets: int, out: Path, base_port: int = 47200) -> str:
     write_summary(out / "bench_netem.json", {"packets": packets, "baseline_us": baseline_us, "cases": results})
     lines.append(f"wrote {out / 'bench_netem.json'}")
     return "\n".join(lines)
+
+
+def fuzz_bench(*, duration: float, packets: int, out: Path, base_port: int = 47300) -> str:
+    """A clean ``tdpa run`` and one under ``packets`` hostile datagrams (tdpa.fuzz), side by side."""
+    from tdpa.fuzz import fuzz_run
+
+    res = fuzz_run(out / "fuzz", base=base_port, duration=duration, packets=packets)
+    lines = [f"fr3-circle through the shim ('{res['netem']}'), {duration:g} s each; attack: {res['sent']} "
+             f"datagrams ({', '.join(f'{k} {v}' for k, v in sorted(res['sent_by_category'].items()))})",
+             f"  {'':10s} {'node':6s} {'missed':>7s} {'longest':>8s} {'p99 [us]':>9s} {'p99.9 [us]':>10s} "
+             f"{'success':>8s} {'MSE [m2]':>9s}  passive  ended"]
+    for label in ("clean", "attacked"):
+        run = res["runs"][label]
+        for node in ("robot", "cloud"):
+            s = run[node]
+            lp = s["loop"]
+            success = f"{s['command_success_rate']['overall']:.4f}" if node == "robot" else ""
+            mse = f"{run[''].get('mse_m2', float('nan')):.3g}" if node == "robot" else ""
+            lines.append(f"  {label:10s} {node:6s} {lp['missed_deadlines']:7d} {lp['max_consecutive_missed']:8d} "
+                         f"{lp['period_error_us']['p99']:9.0f} {lp['period_error_us']['p999']:10.0f} {success:>8s} "
+                         f"{mse:>9s}  {'yes' if s['passivity_ok'] else 'NO':7s}  {s['ended']}")
+    lines.append("  dropped datagrams, expected (what the attack sent) / counted by the node:")
+    for node, reasons in res["check"].items():
+        lines.append(f"    {node}: " + ", ".join(f"{r} {v['expected']}/{v['counted']}" for r, v in sorted(reasons.items())))
+    lines.append(f"  every hostile datagram counted under its reason: {'yes' if res['all_counted'] else 'NO'}")
+    out.mkdir(parents=True, exist_ok=True)
+    write_summary(out / "bench_fuzz.json", res)
+    lines.append(f"wrote {out / 'bench_fuzz.json'}")
+    return "\n".join(lines)

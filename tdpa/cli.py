@@ -180,30 +180,36 @@ Examples:
   tdpa bench                 # lockstep speed of planar-fig5 and fr3-circle, plus a profile
   tdpa bench lockstep --repeat 9
   tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim
-  tdpa bench netem           # the shim's delay and loss accuracy against a loopback baseline""")
-@click.argument("what", type=click.Choice(["lockstep", "realtime", "netem"]), default="lockstep")
+  tdpa bench netem           # the shim's delay and loss accuracy against a loopback baseline
+  tdpa bench fuzz --packets 200000 --duration 30   # a live run under attack against a clean one""")
+@click.argument("what", type=click.Choice(["lockstep", "realtime", "netem", "fuzz"]), default="lockstep")
 @click.option("--repeat", type=click.IntRange(1), default=5, show_default=True, help="lockstep: runs per scenario.")
-@click.option("--duration", type=click.FloatRange(min=1), default=60.0, show_default=True,
-              help="realtime: seconds per run.")
-@click.option("--packets", type=click.IntRange(100), default=5000, show_default=True,
-              help="netem: packets per case (four times as many for the loss case).")
+@click.option("--duration", type=click.FloatRange(min=5), default=None,
+              help="realtime: seconds per run (default 60); fuzz: seconds per run (default 30).")
+@click.option("--packets", type=click.IntRange(100), default=None,
+              help="netem: packets per case, four times as many for the loss case (default 5000); "
+                   "fuzz: hostile datagrams (default 200000).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs/bench"), show_default=True)
-def bench(what: str, repeat: int, duration: float, packets: int, out: Path) -> None:
+def bench(what: str, repeat: int, duration: float | None, packets: int | None, out: Path) -> None:
     """Benchmarks, outside the timed tests.
 
     lockstep: real-time factor (median and best of REPEAT) with and without the run log, against a
     reference workload timed in the same run, and a profile of one FR3 run by component.
     realtime: the loop timing, success rate and tracking of real runs against lockstep at the same link.
     netem: the shim's realized delay and loss against the configured ones, at 1 kHz on loopback.
+    fuzz: random and mutated datagrams at every port of a live run (needs CAP_NET_RAW to capture
+    genuine packets), against a clean run: loop timing, tracking, and each datagram's drop reason.
     """
-    from tdpa.bench import lockstep_bench, netem_bench, realtime_bench
+    from tdpa.bench import fuzz_bench, lockstep_bench, netem_bench, realtime_bench
 
     if what == "lockstep":
         click.echo(lockstep_bench(repeat=repeat, out=out))
     elif what == "realtime":
-        click.echo(realtime_bench(duration=duration, out=out))
+        click.echo(realtime_bench(duration=duration or 60.0, out=out))
+    elif what == "netem":
+        click.echo(netem_bench(packets=packets or 5000, out=out))
     else:
-        click.echo(netem_bench(packets=packets, out=out))
+        click.echo(fuzz_bench(duration=duration or 30.0, packets=packets or 200_000, out=out))
 
 
 def _node_scenario(scenario: str, overrides: tuple[str, ...]):

@@ -39,3 +39,10 @@ def wait_running(folder: Path, timeout_s: float = 60.0) -> int:
             return pid
         time.sleep(0.02)
     raise TimeoutError(f"{folder} never became ready")
+
+
+def scheduling_stall(*nodes: dict) -> bool:
+    """True if a node's loop stood still for more than 10 ms although no cycle's own work took 10 ms:
+    the process was runnable at real-time priority and not scheduled (this box is a shared 2-vCPU VM)."""
+    return any(n["loop"]["period_error_us"]["max"] > 10_000 and n["loop"]["compute_us"]["max"] < 10_000
+               for n in nodes)

@@ -13,16 +13,9 @@ from pathlib import Path
 
 import pytest
 
-from nodes import FR3, start_node, summary, tdpa
+from nodes import FR3, scheduling_stall, start_node, summary, tdpa
 
 pytestmark = pytest.mark.realtime
-
-
-def scheduling_stall(*nodes: dict) -> bool:
-    """True if a node's loop stood still for more than 10 ms although no cycle's own work took 10 ms:
-    the process was runnable at real-time priority and not scheduled (this box is a shared 2-vCPU VM)."""
-    return any(n["loop"]["period_error_us"]["max"] > 10_000 and n["loop"]["compute_us"]["max"] < 10_000
-               for n in nodes)
 
 
 def _loop_kept_up(robot: dict, cloud: dict) -> bool:

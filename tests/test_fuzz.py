@@ -1,0 +1,61 @@
+"""Hostile traffic: the datagram factory's categories, and a live `tdpa run` under 100k of them."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from common.codec import StatePacket, encode, max_payload
+from common.envelope import ROLE_CLOUD, ROLE_ROBOT, TAG_BYTES, HEADER_BYTES, Envelope, Security
+from common.errors import LocalError
+from nodes import scheduling_stall
+from tdpa.fuzz import CATEGORIES, HostileFactory, LoopbackSniffer, fuzz_run
+
+SEC = Security("mac", bytes(range(32)))
+
+
+def test_every_category_is_dropped_under_its_reason() -> None:
+    robot = Envelope(ROLE_ROBOT, SEC, 5, max_payload=max_payload(7))
+    cloud = Envelope(ROLE_CLOUD, SEC, 6, max_payload=max_payload(7))
+    state = robot.seal(encode(StatePacket(3, 0, -1, -1, 0.0, np.zeros(7), np.zeros(7))), seq=3, peer=6)
+    command_like = cloud.seal(b"x" * 40, seq=1, peer=5)
+    factory = HostileFactory(np.random.default_rng(1), HEADER_BYTES + max_payload(7) + TAG_BYTES)
+    for category, reason in CATEGORIES.items():
+        for _ in range(200):
+            data, made = factory.make(category, state, command_like)
+            assert made == category
+            got = cloud.open(data)
+            if category == "replay":
+                assert got.seq == 3  # identical bytes: the receiver's replay window drops it
+            else:
+                assert got == reason, (category, got)
+
+
+def test_without_captures_the_mutations_fall_back_to_garbage() -> None:
+    factory = HostileFactory(np.random.default_rng(2), 230)
+    assert factory.make("bitflip", None, None)[1] == "garbage"
+    assert factory.make("reflected", b"x" * 40, None)[1] == "garbage"
+
+
+@pytest.mark.realtime
+def test_a_live_run_under_100k_hostile_datagrams(tmp_path, free_base) -> None:
+    try:
+        LoopbackSniffer([1]).close()
+    except LocalError as exc:
+        pytest.skip(str(exc))
+    res = fuzz_run(tmp_path, base=free_base(), duration=20.0, packets=100_000)
+    assert res["sent"] >= 100_000
+    assert res["all_counted"], res["check"]  # every hostile datagram under its reason, exactly
+    assert set(res["sent_by_category"]) >= set(CATEGORIES)
+    clean, attacked = res["runs"]["clean"], res["runs"]["attacked"]
+    for node in ("robot", "cloud", "netem"):
+        assert attacked[node]["ended"] == "duration"  # every node kept running to its end
+    r, rc = attacked["robot"], clean["robot"]
+    assert r["stable"] and r["passivity_ok"] and attacked["cloud"]["passivity_ok"] and attacked[""]["passivity_ok"]
+    # within the noise of the clean run: deadline misses, runs of misses, success rate, tracking
+    for node in ("robot", "cloud"):
+        a, c = attacked[node]["loop"], clean[node]["loop"]
+        assert a["missed_deadlines"] <= 2 * c["missed_deadlines"] + 100, (a, c)
+        assert a["max_consecutive_missed"] < 20 or scheduling_stall(attacked[node])
+    assert r["command_success_rate"]["overall"] >= rc["command_success_rate"]["overall"] - 0.02
+    assert abs(attacked[""]["mse_m2"] / clean[""]["mse_m2"] - 1.0) < 0.2
