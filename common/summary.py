@@ -57,6 +57,10 @@ def tracking_summary(arrays: dict[str, np.ndarray], *, evaluation_start_s: float
         "alpha_max": _max(arrays["alpha"]),
         "beta_max": _max(arrays["beta"]),
         "energy_obs_min_J": _min(arrays["E_obs"]),
+        "energy_obs_max_J": _max(arrays["E_obs"]),  # the most energy the channel ever held
+        "joint_speed_max_rad_s": _max(np.linalg.norm(arrays["dq_r"], axis=1)) if len(err) else 0.0,
+        # no NaN or inf in what the robot sensed and applied, nor in the channel's energy
+        "finite": bool(all(np.isfinite(arrays[k]).all() for k in ("q_r", "dq_r", "tau_r", "E_obs"))),
         "shortage_J": float(arrays["S1"][-1] + arrays["S2"][-1]) if len(err) else 0.0,
         "passivity_margin_min_J": _min(margin),
         "evaluation_start_s": evaluation_start_s,
