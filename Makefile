@@ -31,6 +31,7 @@ bench: install
 	$(BIN)/tdpa bench realtime --duration 60
 	$(BIN)/tdpa bench netem
 	$(BIN)/tdpa bench fuzz --packets 200000 --duration 30
+	$(BIN)/tdpa bench auth
 
 # The README's FR3 table and figures (about 5 minutes on 2 cores).
 sweep: install

@@ -80,7 +80,7 @@ class LogStream:
     in the kernel's page cache once it returns, which is what survives a killed process.
     """
 
-    def __init__(self, log: RunLog, path: Path, *, flush_every: int = 1000) -> None:
+    def __init__(self, log: RunLog, path: Path, *, flush_every: int = 100) -> None:
         if flush_every < 1:
             raise ValueError(f"flush_every must be >= 1 rows, got {flush_every}")
         self.log = log

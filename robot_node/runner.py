@@ -2,8 +2,8 @@
 
 A thin shell: the fixed-rate scheduler wakes it, it drains the socket, steps the plant and the core,
 sends the state packet, and records the cycle. SIGINT/SIGTERM end the loop; the log and the summary
-are always written; the log is also streamed to ``log.part`` every second, so a kill -9 loses at most
-the last second. The robot's safety does not depend on the cloud: before a session and in safe mode
+are always written; the log is also streamed to ``log.part`` every 100 cycles, so a kill -9 loses at most
+the last 0.1 s. The robot's safety does not depend on the cloud: before a session and in safe mode
 it applies local joint damping; a joint speed above ``robot.max_joint_speed_rad_s`` ends control for
 the rest of the run (local damping, ``stable: false``).
 """

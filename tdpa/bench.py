@@ -254,3 +254,45 @@ def fuzz_bench(*, duration: float, packets: int, out: Path, base_port: int = 473
     write_summary(out / "bench_fuzz.json", res)
     lines.append(f"wrote {out / 'bench_fuzz.json'}")
     return "\n".join(lines)
+
+
+def auth_bench(*, packets: int, out: Path, repeat: int = 7) -> str:
+    """Per-packet cost of sealing and opening an FR3 state packet in each security mode [us], the
+    median of ``repeat`` timings of ``packets`` packets each, with the codec's encode+decode (what
+    every packet costs anyway) timed in the same run as the baseline."""
+    from common.codec import Decoder, StatePacket, encode, max_payload
+    from common.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security, lockstep_security
+
+    key = lockstep_security(0).key
+    pkt = StatePacket(1, 2, 3, 4, 0.5, np.arange(7.0), np.ones(7))
+    decoder = Decoder(7)
+
+    def timed(fn) -> float:
+        samples = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            for seq in range(packets):
+                fn(seq)
+            samples.append((time.perf_counter() - t0) / packets * 1e6)
+        return statistics.median(samples)
+
+    codec_us = timed(lambda seq: decoder.decode(encode(pkt)))
+    payload = encode(pkt)
+    results: dict[str, Any] = {"packets": packets, "repeat": repeat, "codec_us": codec_us, "modes": {}}
+    lines = [f"per-packet cost of the security modes (FR3 state packet, median of {repeat} x {packets}):",
+             f"  codec encode + decode (baseline): {codec_us:.2f} us"]
+    for mode in ("insecure", "mac", "encrypt"):
+        sec = Security(mode, None if mode == "insecure" else key)
+        robot = Envelope(ROLE_ROBOT, sec, 0xAA, max_payload=max_payload(7))
+        cloud = Envelope(ROLE_CLOUD, sec, 0xBB, max_payload=max_payload(7))
+        sealed = robot.seal(payload, seq=1, peer=0xBB)
+        seal_us = timed(lambda seq: robot.seal(payload, seq=seq, peer=0xBB))
+        open_us = timed(lambda seq: cloud.open(sealed))
+        results["modes"][mode] = {"seal_us": seal_us, "open_us": open_us, "bytes": len(sealed)}
+        lines.append(f"  {mode:9s} seal {seal_us:5.2f} us, open {open_us:5.2f} us, {len(sealed)} bytes on the wire "
+                     f"(per 1 kHz cycle and node: {seal_us + open_us:.2f} us = "
+                     f"{(seal_us + open_us) / 10:.2f} % of the 1 ms period)")
+    out.mkdir(parents=True, exist_ok=True)
+    write_summary(out / "bench_auth.json", results)
+    lines.append(f"wrote {out / 'bench_auth.json'}")
+    return "\n".join(lines)

@@ -181,14 +181,15 @@ Examples:
   tdpa bench lockstep --repeat 9
   tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim
   tdpa bench netem           # the shim's delay and loss accuracy against a loopback baseline
-  tdpa bench fuzz --packets 200000 --duration 30   # a live run under attack against a clean one""")
-@click.argument("what", type=click.Choice(["lockstep", "realtime", "netem", "fuzz"]), default="lockstep")
+  tdpa bench fuzz --packets 200000 --duration 30   # a live run under attack against a clean one
+  tdpa bench auth            # per-packet cost of --insecure, the default MAC and --encrypt""")
+@click.argument("what", type=click.Choice(["lockstep", "realtime", "netem", "fuzz", "auth"]), default="lockstep")
 @click.option("--repeat", type=click.IntRange(1), default=5, show_default=True, help="lockstep: runs per scenario.")
 @click.option("--duration", type=click.FloatRange(min=5), default=None,
               help="realtime: seconds per run (default 60); fuzz: seconds per run (default 30).")
 @click.option("--packets", type=click.IntRange(100), default=None,
               help="netem: packets per case, four times as many for the loss case (default 5000); "
-                   "fuzz: hostile datagrams (default 200000).")
+                   "fuzz: hostile datagrams (default 200000); auth: packets per timing (default 20000).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("runs/bench"), show_default=True)
 def bench(what: str, repeat: int, duration: float | None, packets: int | None, out: Path) -> None:
     """Benchmarks, outside the timed tests.
@@ -199,8 +200,9 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
     netem: the shim's realized delay and loss against the configured ones, at 1 kHz on loopback.
     fuzz: random and mutated datagrams at every port of a live run (needs CAP_NET_RAW to capture
     genuine packets), against a clean run: loop timing, tracking, and each datagram's drop reason.
+    auth: what sealing and opening a packet costs in each security mode, against the codec's cost.
     """
-    from tdpa.bench import fuzz_bench, lockstep_bench, netem_bench, realtime_bench
+    from tdpa.bench import auth_bench, fuzz_bench, lockstep_bench, netem_bench, realtime_bench
 
     if what == "lockstep":
         click.echo(lockstep_bench(repeat=repeat, out=out))
@@ -208,8 +210,10 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
         click.echo(realtime_bench(duration=duration or 60.0, out=out))
     elif what == "netem":
         click.echo(netem_bench(packets=packets or 5000, out=out))
-    else:
+    elif what == "fuzz":
         click.echo(fuzz_bench(duration=duration or 30.0, packets=packets or 200_000, out=out))
+    else:
+        click.echo(auth_bench(packets=packets or 20_000, out=out))
 
 
 def _node_scenario(scenario: str, overrides: tuple[str, ...]):

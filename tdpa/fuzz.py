@@ -83,9 +83,9 @@ class HostileFactory:
             data[0] = (VERSION + int(rng.integers(1, 256))) % 256
         elif category == "truncated":
             del data[int(rng.integers(1, len(data))):]
-        elif category == "bitflip":
-            for _ in range(int(rng.integers(1, 9))):
-                data[int(rng.integers(4, len(data)))] ^= 1 << int(rng.integers(0, 8))
+        elif category == "bitflip":  # distinct bits: two flips of one bit would give back the genuine packet
+            for bit in rng.choice((len(data) - 4) * 8, size=int(rng.integers(1, 9)), replace=False):
+                data[4 + bit // 8] ^= 1 << (bit % 8)
         elif category == "forged":
             data[4:] = self._random(len(data) - 4)
         elif category == "downgrade":

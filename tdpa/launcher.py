@@ -67,7 +67,7 @@ def mark_unclean_exit(summary_path: Path, exit_code: int | None) -> None:
         return
     how = (f"killed by {signal.Signals(-exit_code).name}" if exit_code is not None and exit_code < 0
            else f"exited with code {exit_code} before its clean end")
-    summary["ended"] = f"{how}: no clean exit; the log is the streamed log.part (at most 1 s lost)"
+    summary["ended"] = f"{how}: no clean exit; the log is the streamed log.part (at most the last 0.1 s lost)"
     write_summary(summary_path, summary)
 
 

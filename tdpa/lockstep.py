@@ -50,7 +50,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     plant = MujocoPlant.from_scenario(scenario)
     if abs(plant.ts - ts) > 1e-12:
         raise ConfigError(f"scenario.ts_s = {ts} differs from the model's timestep {plant.ts}")
-    # authenticated as in the real runtime, with a key and session ids fixed by the seed (deterministic)
+    # authenticated as in the real runtime, with a key made from the seed and fixed session ids (deterministic)
     security = lockstep_security(seed)
     robot = RobotCore.from_scenario(scenario, plant.damping, security, session=1)
     cloud = CloudCore.from_scenario(scenario, security, session=2)

@@ -1,6 +1,6 @@
 """Faults of the real runtime, each as it happens to processes: kill -9 of the cloud (and its restart),
 of the robot and of the shim, and SIGINT to `tdpa run`. The robot must stay safe and passive, and no
-log may be lost beyond its last second.
+log may lose more than its last second (the nodes flush every 0.1 s).
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ def test_cloud_killed_then_restarted_with_the_same_key_resumes_in_a_new_session(
     c1 = summary(tmp_path / "cloud1")
     assert c1["ended"].startswith("no clean exit") and not (tmp_path / "cloud1" / "log.npz").exists()
     log = load(tmp_path / "cloud1")
-    assert killed_at - log["t_clock"][-1] <= 1.1 and np.isfinite(log["E2_in"]).all()
+    assert killed_at - log["t_clock"][-1] <= 0.3 and np.isfinite(log["E2_in"]).all()
 
 
 def test_robot_killed_the_cloud_idles_and_reports_it(tmp_path, free_base) -> None:
@@ -77,7 +77,7 @@ def test_robot_killed_the_cloud_idles_and_reports_it(tmp_path, free_base) -> Non
     assert c["robot_link"]["lost"] == 1 and c["robot_link"]["idle_at_end"] and c["idle_cycles"] > 3000
     assert c["ended"] == "duration" and c["passivity_ok"]
     log = load(tmp_path / "robot")  # the streamed log of the killed robot
-    assert 0.0 <= killed_at - log["t_clock"][-1] <= 1.1
+    assert 0.0 <= killed_at - log["t_clock"][-1] <= 0.3
     assert run["merged"] and run["passivity_ok"]  # the launcher merged it with the cloud's
 
 

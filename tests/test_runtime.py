@@ -90,3 +90,15 @@ def test_sigterm_finishes_logs_and_summaries(tmp_path, free_base) -> None:
         assert s["ended"] == "signal SIGTERM" and 0 < s["cycles"] < 30_000
         assert (out / node / "log.npz").is_file()
     assert "real run" in stdout
+
+
+@pytest.mark.parametrize("flag", ["--encrypt", "--insecure"])
+def test_encrypted_and_insecure_runs(flag: str, tmp_path, free_base) -> None:
+    res = subprocess.run(tdpa("run", "planar-fig5", "--duration", "3", "--base-port", str(free_base()),
+                              "--out", str(tmp_path), flag), capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert ("not authenticated" in res.stderr) == (flag == "--insecure")
+    for node in ("robot", "cloud"):
+        s = summary(tmp_path / node)
+        assert s["security"]["mode"] == flag.removeprefix("--")
+        assert s["packets"]["hostile"] == 0 and s["packets"]["fresh"] > 2500 and s["passivity_ok"]
