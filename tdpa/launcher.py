@@ -71,6 +71,11 @@ def mark_unclean_exit(summary_path: Path, exit_code: int | None) -> None:
     write_summary(summary_path, summary)
 
 
+def _last_line(path: Path) -> str:
+    lines = path.read_text(errors="replace").strip().splitlines() if path.is_file() else []
+    return lines[-1] if lines else "(no output)"
+
+
 def _wait_ready(dirs: list[Path], procs: dict[str, subprocess.Popen], timeout_s: float = 60.0) -> None:
     """Until every folder has its 'ready' file (or a child died, or the time is up)."""
     deadline = time.monotonic() + timeout_s
@@ -128,6 +133,14 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
                 continue
             if name == "robot":
                 _wait_ready([out / n for n in procs], procs)
+                failed = [n for n, p in procs.items() if p.poll() is not None]
+                if failed:  # e.g. a port in use: stop here, with the child's own one-line error
+                    for p in procs.values():
+                        if p.poll() is None:
+                            p.send_signal(signal.SIGTERM)
+                        p.wait(timeout=30)
+                    raise LocalError(f"{failed[0]} failed to start (exit code {procs[failed[0]].returncode}): "
+                                     f"{_last_line(out / f'{failed[0]}.stderr')}")
             (out / name / "ready").unlink(missing_ok=True)
             with (out / f"{name}.stderr").open("wb") as err:
                 procs[name] = subprocess.Popen(cmds[name], stdout=subprocess.DEVNULL, stderr=err,

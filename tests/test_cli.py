@@ -67,6 +67,8 @@ def test_bad_inputs_give_one_line_and_exit_2(runner, tmp_path, key_file) -> None
           str(key_file)], "cannot bind"),
         (["run", "planar-fig5", "--netem", "delay soon"], "soon"),
         (["run", "planar-fig5", "--key-file", str(open_key)], "chmod 600"),
+        (["run", "planar-fig5", "--duration", "1", "--base-port", str(busy.getsockname()[1] - 1), "--out",
+          str(tmp_path / "busy")], "cloud failed to start (exit code 2): error: cannot bind"),
         (["keygen", str(key_file)], "exists"),
         (["netem", "--robot-listen", "127.0.0.1:1"], "missing --to-cloud"),
         (["netem", "set", "--control", "127.0.0.1:1", "--up", "loss lots"], "lots"),
