@@ -13,6 +13,15 @@ starts a new session as the first state did: ``q_c = q_r``, the reference from t
 and the drift fresh, the port's energies zero. The robot's ``E_in`` is credited only from states
 addressed to this cloud process's session: before the robot has seen our first command, its figure
 belongs to an earlier session and would let the PC release energy that nobody injected.
+
+Wave scheme (``port`` a :class:`~common.wave_port.WavePort`): the state carries the wave ``u`` in the
+place of dq, the command the wave ``v``. Per step: the position channel corrects ``u`` by the drift
+``q_c - q_rd`` measured from the transmitted position (``u - sqrt(2b) K_pos (q_c - q_rd)``, before the
+observer, as eq. 20 does), the wave PC draws it, and the port is solved together with the
+controller's damping ``D`` (its linear gain on dq): ``(b + D) dq_c = sqrt(2b) u + tau_rest``, where
+``tau_rest = tau_c,k-1 + D dq_c,k-1`` is the previous torque without its damping. Only the spring
+part is a step old; shifting the damping too would diverge once ``D / b > 1``. The wave sent is
+``v = -u - sqrt(2/b) (tau_rest - D dq_c)``, exactly the torque the port exchanged.
 """
 
 from __future__ import annotations
@@ -27,9 +36,11 @@ from cloud_node.model import PinocchioModel
 from common.codec import CommandPacket, StatePacket, encode, max_payload
 from common.config import Scenario
 from common.envelope import ROLE_CLOUD, Envelope, Security
-from common.passivity_port import SCHEMES, PassivityPort
+from common.errors import LocalError
+from common.passivity_port import PassivityPort, build_port
 from common.receiver import Receiver
 from common.reference import build_reference
+from common.wave_port import WavePort
 
 
 class CloudStep(NamedTuple):
@@ -44,12 +55,19 @@ class CloudCore:
     ``security``: how packets are authenticated; ``session``: this process's session id (random u64).
     """
 
-    def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort, drift: DriftCompensator,
+    def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort | WavePort, drift: DriftCompensator,
                  controller, reference, eta: float, security: Security, session: int,
-                 lost_after: int = 20) -> None:
+                 lost_after: int = 20, wave_b: np.ndarray | None = None) -> None:
         self.n = n_dof
         self.ts = ts_s
         self.port = port
+        self.wave = isinstance(port, WavePort)
+        if self.wave:
+            if wave_b is None or drift.method != "position":
+                raise LocalError("a wave port needs wave_b [N·m·s/rad], shape (n,), and the position drift method")
+            self.b = np.diag(np.asarray(wave_b, dtype=float).reshape(n_dof))
+            self.sqrt2b = np.sqrt(2.0 * np.diag(self.b))
+        self.tau_rest = np.zeros(n_dof)  # wave scheme: the previous torque without its damping [N·m]
         self.drift = drift
         self.controller = controller
         self.reference = reference
@@ -79,12 +97,15 @@ class CloudCore:
     def from_scenario(cls, scenario: Scenario, security: Security, session: int) -> "CloudCore":
         model = PinocchioModel(scenario.model_path(), scenario.robot.site)
         t, ts = scenario.tdpa, scenario.scenario.ts_s
-        port = SCHEMES[t.scheme]("admittance", ts, epsilon=t.epsilon, enabled=t.enabled)
-        drift = DriftCompensator(t.drift, t.k_pos_matrix(model.n), ts, enabled=t.drift_compensation)
+        port = build_port(t, "admittance", ts)
+        wave = t.scheme == "wave"  # its drift correction is the position channel
+        drift = DriftCompensator("position" if wave else t.drift, t.k_pos_matrix(model.n), ts,
+                                 enabled=t.drift_compensation)
         return cls(n_dof=model.n, ts_s=ts, port=port, drift=drift,
                    controller=build_controller(scenario.controller, model, ts),
                    reference=build_reference(scenario.reference), eta=t.eta if t.shortage else 0.0,
-                   security=security, session=session, lost_after=scenario.robot.safe_after_cycles)
+                   security=security, session=session, lost_after=scenario.robot.safe_after_cycles,
+                   wave_b=t.wave_impedance(model.n) if wave else None)
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes]) -> CloudStep:
         """One control cycle at this node's clock ``now_ns`` [ns]."""
@@ -109,6 +130,8 @@ class CloudCore:
                 self.events.append({"event": "robot lost", "cycle": self.cycle, "latency_cycles": self.since_fresh})
         if not self.started or self.idle:
             return CloudStep([])
+        if self.wave:
+            return CloudStep([self._wave_step(now_ns)])
         v = self.drift.correct(self.dq_rd, self.q_rd, self.q_c)
         dq_c = self.port.step(v, self.tau_c)
         self.drift.update(dq_c, self.dq_rd)
@@ -123,6 +146,24 @@ class CloudCore:
         self.seq += 1
         return CloudStep([out])
 
+    def _wave_step(self, now_ns: int) -> bytes:
+        s2b = self.sqrt2b
+        u = s2b * self.drift.correct(self.dq_rd / s2b, self.q_rd, self.q_c)  # the position channel
+        u = self.port.draw(u)
+        damping = self.controller.damping_matrix
+        dq_c = np.linalg.solve(self.b + damping, s2b * u + self.tau_rest)
+        v = -u - (2.0 / s2b) * (self.tau_rest - damping @ dq_c)  # sqrt(2/b) = 2/sqrt(2b)
+        self.port.send(v)
+        self.q_c = self.q_c + self.ts * dq_c
+        self.dq_c = dq_c
+        self.x_ref, xd_ref = self.reference.at((now_ns - self.t0_ns) * 1e-9)
+        self.tau_c = self.controller.compute(self.q_c, dq_c, self.x_ref, xd_ref)
+        self.tau_rest = self.tau_c + self.controller.damping_matrix @ dq_c
+        out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns,
+                                                      self.port.e_in, v)), seq=self.seq, peer=self.robot_session)
+        self.seq += 1
+        return out
+
     def _new_session(self, now_ns: int, q_r: np.ndarray) -> None:
         """A state of a robot session we were not in: start over from the robot's configuration."""
         if self.started:
@@ -133,5 +174,6 @@ class CloudCore:
             self.drift.reset()
             self.dq_c = np.zeros(self.n)
             self.tau_c = np.zeros(self.n)
+            self.tau_rest = np.zeros(self.n)
         self.robot_session = self.rx.peer_session
         self.started, self.t0_ns, self.q_c = True, now_ns, q_r.copy()

@@ -178,11 +178,15 @@ class ReferenceSection:
 class TdpaSection:
     """Channel passivation.
 
-    scheme: by name ("energy"). enabled: PO/PC active (false: observe only).
-    drift_compensation (eq. 20) with method "velocity" (eq. 21) or "position" (q_c - q_rd);
+    scheme: by name: "energy" (the first paper's TDPA) or "wave" (wave variables with the wave-domain
+    PO/PC of the second paper, common/wave_port.py). enabled: PO/PC active (false: observe only).
+    drift_compensation (eq. 20) with method "velocity" (eq. 21) or "position" (q_c - q_rd); in the wave
+    scheme, the position channel: the transmitted q_r corrects the incoming wave before the observer;
     k_pos [1/s]: drift gain, a scalar, a diagonal (n,) or a full (n, n) matrix; I - ts*K_pos must be Schur.
-    shortage: passivity-shortage augmentation (eq. 24) with share eta in [0, 1].
+    shortage: passivity-shortage augmentation (eq. 24) with share eta in [0, 1] (energy scheme only).
     epsilon: gate on |v|^2 or |f|^2 below which the PC does not divide.
+    wave_b [N·m·s/rad]: the wave impedance b, a scalar or one per joint (wave scheme).
+    delay_rate_bound: Remark 1's d̄ in [0, 1): a static gain sqrt(1 - d̄) on incoming waves (wave scheme).
     """
 
     scheme: str = "energy"
@@ -193,9 +197,15 @@ class TdpaSection:
     shortage: bool = True
     eta: float = 0.6
     epsilon: float = 1e-14
+    wave_b: tuple[float, ...] = (5.0,)
+    delay_rate_bound: float = 0.0
 
     def __post_init__(self) -> None:
         _choice(self.scheme, SCHEMES, "scheme")
+        if not self.wave_b or any(not b > 0 for b in self.wave_b):
+            raise ConfigError(f"wave_b = {list(self.wave_b)} must be one or more values > 0 [N·m·s/rad]")
+        if not 0.0 <= self.delay_rate_bound < 1.0:
+            raise ConfigError(f"delay_rate_bound = {self.delay_rate_bound} must lie in [0, 1) (Remark 1)")
         _choice(self.drift, DRIFT_METHODS, "drift")
         if not 0.0 <= self.eta <= 1.0:
             raise ConfigError(f"eta = {self.eta} must lie in [0, 1] (paper eq. 25)")
@@ -203,6 +213,12 @@ class TdpaSection:
         rows = [r if isinstance(r, tuple) else None for r in self.k_pos]
         if any(r is not None for r in rows) and (any(r is None for r in rows) or any(len(r) != len(rows) for r in rows)):
             raise ConfigError("k_pos must be a scalar, a list (diagonal) or a square list of lists")
+
+    def wave_impedance(self, n: int) -> np.ndarray:
+        """b [N·m·s/rad], shape (n,)."""
+        if len(self.wave_b) not in (1, n):
+            raise ConfigError(f"tdpa.wave_b needs 1 or {n} values, got {len(self.wave_b)}")
+        return np.broadcast_to(np.asarray(self.wave_b, dtype=float), (n,)).copy()
 
     def k_pos_matrix(self, n: int) -> np.ndarray:
         """K_pos as an (n, n) matrix [1/s]."""

@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 
 from common.errors import LocalError
+from common.wave_port import WavePort
 
 PortKind = Literal["impedance", "admittance"]
 PORT_KINDS: tuple[str, ...] = ("impedance", "admittance")
@@ -115,4 +116,12 @@ class PassivityPort:
 
 
 # Channel passivation schemes by name (``tdpa.scheme``): the port class each side instantiates.
-SCHEMES: dict[str, type[PassivityPort]] = {"energy": PassivityPort}
+SCHEMES: dict[str, type] = {"energy": PassivityPort, "wave": WavePort}
+
+
+def build_port(tdpa, kind: PortKind, ts_s: float) -> PassivityPort | WavePort:
+    """The port of ``tdpa.scheme`` for one side (``kind``: impedance = robot, admittance = cloud).
+    ``tdpa``: a :class:`common.config.TdpaSection`."""
+    if tdpa.scheme == "wave":
+        return WavePort(ts_s, enabled=tdpa.enabled, delay_rate_bound=tdpa.delay_rate_bound)
+    return PassivityPort(kind, ts_s, epsilon=tdpa.epsilon, enabled=tdpa.enabled)

@@ -5,6 +5,7 @@
     duplicate PCT [CORR%]      reorder PCT [CORR%] [gap N]      corrupt PCT [CORR%]
     rate RATE [OVERHEAD]       order keep|reorder               (ours: netem with/without a pfifo child)
     schedule sharp|sine MEAN AMPLITUDE [PERIOD]                 (ours: a time-varying base delay)
+    preset 100±50ms|200±100ms|sharp-1500±1100ms                 (ours: the second paper's delays)
 
 e.g. ``"delay 40ms 4ms 25% distribution normal loss gemodel 1% 10% 70% 0.1% duplicate 0.1% rate 10mbit"``.
 Times take a unit (s, ms, us); RATE takes tc's (bit, kbit, mbit, gbit, bps, kbps, mbps, gbps; bps is
@@ -25,7 +26,33 @@ from netem.loss import GilbertElliott, MarkovLoss, RandomLoss
 from netem.schedule import DelaySchedule
 
 KEYWORDS = ("delay", "distribution", "loss", "duplicate", "reorder", "gap", "corrupt", "rate", "order",
-            "schedule")
+            "schedule", "preset")
+# The one-way delays of Sun et al.'s experiments (Sec. 6), as schedules: "about 100 ms with 50 ms
+# variation" and "200 ms with 100 ms variation" as sines of 2 s and 4 s (delay rate at most 0.16),
+# and "about 1.5 s with 1100 ms variation", changing sharply with rates above 1, as the seeded walk.
+# Loss and the rest are added with their own words, e.g. "preset 100±50ms loss 3%".
+DELAY_PRESETS: dict[str, str] = {
+    "100±50ms": "schedule sine 100ms 50ms 2s",
+    "200±100ms": "schedule sine 200ms 100ms 4s",
+    "sharp-1500±1100ms": "schedule sharp 1500ms 1100ms",
+}
+
+
+def _expand_presets(spec: str, tokens: list[str]) -> list[str]:
+    """``preset NAME`` replaced by the preset's words (``+-`` stands for ``±``)."""
+    out: list[str] = []
+    i = 0
+    while i < len(tokens):
+        if tokens[i] != "preset":
+            out.append(tokens[i])
+            i += 1
+            continue
+        name = tokens[i + 1].replace("+-", "±") if i + 1 < len(tokens) else ""
+        if name not in DELAY_PRESETS:
+            raise _bad(spec, f"preset '{name or 'nothing'}' is not one of {', '.join(DELAY_PRESETS)}")
+        out.extend(DELAY_PRESETS[name].split())
+        i += 2
+    return out
 _TIME = re.compile(r"^(\d+(?:\.\d*)?|\.\d+)(s|sec|ms|msec|us|usec)$")
 _UNIT_MS = {"s": 1e3, "sec": 1e3, "ms": 1.0, "msec": 1.0, "us": 1e-3, "usec": 1e-3}
 _RATE = re.compile(r"^(\d+(?:\.\d*)?)(bit|kbit|mbit|gbit|bps|kbps|mbps|gbps)$", re.IGNORECASE)
@@ -79,7 +106,7 @@ def _bad(spec: str, message: str) -> ConfigError:
 
 def parse_spec(spec: str) -> NetemSpec:
     """Parse tc-netem words (see the module doc)."""
-    tokens = spec.split()
+    tokens = _expand_presets(spec, spec.split())
     out: dict = {}
     i = 0
 

@@ -18,6 +18,12 @@ restart from zero on both sides, because a held ``E_in`` of the old cloud would 
 energy that nobody injected. Until such a command arrives the robot stays in ``safe``.
 
 A state packet goes out every cycle in every state, so a cloud can start at any time.
+
+Wave scheme (``port`` a :class:`~common.wave_port.WavePort`, ``wave_b`` given): the command carries
+the wave ``v`` and the state the wave ``u`` in the place of dq; per step ``v`` is drawn through the
+wave PC, ``tau_r = -b dq - sqrt(2b) v`` and ``u = sqrt(2b) dq + v`` (common/wave_port.py). Outside
+``active`` the robot sends ``u = 0``: a wave with energy the robot does not back would be energy
+from nothing.
 """
 
 from __future__ import annotations
@@ -29,8 +35,9 @@ import numpy as np
 from common.codec import CommandPacket, StatePacket, encode, max_payload
 from common.config import Scenario
 from common.envelope import ROLE_ROBOT, Envelope, Security
-from common.errors import ConfigError
-from common.passivity_port import SCHEMES, PassivityPort
+from common.errors import ConfigError, LocalError
+from common.passivity_port import PassivityPort, build_port
+from common.wave_port import WavePort
 from common.receiver import Receiver
 
 
@@ -50,19 +57,26 @@ class RobotCore:
     ``events`` lists every safe-mode entry and exit and every new session with its cycle.
     """
 
-    def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort, damping: np.ndarray, eta: float,
-                 security: Security, session: int, safe_damping: np.ndarray | float = 5.0,
-                 safe_after: int = 20) -> None:
+    def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort | WavePort, damping: np.ndarray,
+                 eta: float, security: Security, session: int, safe_damping: np.ndarray | float = 5.0,
+                 safe_after: int = 20, wave_b: np.ndarray | None = None) -> None:
         self.n = n_dof
         self.ts = ts_s
         self.port = port
+        self.wave = isinstance(port, WavePort)
+        if self.wave:
+            if wave_b is None:
+                raise LocalError("a wave port needs wave_b [N·m·s/rad], shape (n,)")
+            self.b = np.asarray(wave_b, dtype=float).reshape(n_dof)
+            self.sqrt2b = np.sqrt(2.0 * self.b)
+        self.wave_v = np.zeros(n_dof)  # the last received wave (wave scheme)
         self.shortage_weights = eta * ts_s * np.asarray(damping, dtype=float).reshape(n_dof)
         self.safe_damping = np.broadcast_to(np.asarray(safe_damping, dtype=float), (n_dof,)).copy()
         self.safe_after = safe_after
         self.envelope = Envelope(ROLE_ROBOT, security, session, max_payload=max_payload(n_dof))
         self.rx = Receiver(n_dof, CommandPacket, self.envelope, require_ack=True)
         self.cloud_session = 0  # the cloud session the port's energies belong to
-        self.tau_d = np.zeros(n_dof)  # last received command [N·m]; zero before the first
+        self.tau_d = np.zeros(n_dof)  # the commanded torque before the PC [N·m]; zero before the first
         self.state = "waiting"
         self.cycle = 0
         self.session_cycle = -1  # the cycle of the first command
@@ -78,14 +92,14 @@ class RobotCore:
     def from_scenario(cls, scenario: Scenario, damping: np.ndarray, security: Security,
                       session: int) -> "RobotCore":
         t = scenario.tdpa
-        port = SCHEMES[t.scheme]("impedance", scenario.scenario.ts_s, epsilon=t.epsilon, enabled=t.enabled)
+        port = build_port(t, "impedance", scenario.scenario.ts_s)
         r = scenario.robot
         if len(r.safe_damping_nms) not in (1, len(damping)):
             raise ConfigError(f"robot.safe_damping_nms needs 1 or {len(damping)} values, got {len(r.safe_damping_nms)}")
         return cls(n_dof=len(damping), ts_s=scenario.scenario.ts_s, port=port, damping=damping,
                    eta=t.eta if t.shortage else 0.0, security=security, session=session,
-                   safe_damping=np.asarray(r.safe_damping_nms),
-                   safe_after=r.safe_after_cycles)
+                   safe_damping=np.asarray(r.safe_damping_nms), safe_after=r.safe_after_cycles,
+                   wave_b=t.wave_impedance(len(damping)) if t.scheme == "wave" else None)
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray) -> RobotStep:
         """One control cycle. q [rad], dq [rad/s], shape (n,); now_ns: this node's clock [ns]."""
@@ -98,7 +112,10 @@ class RobotCore:
                 self._activate()
             self.since_fresh = 0
             self.fresh_cycles += 1
-            self.tau_d = pkt.tau
+            if self.wave:
+                self.wave_v = pkt.tau
+            else:
+                self.tau_d = pkt.tau
             self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
             self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
             port.receive_peer_energy(pkt.e_in)
@@ -107,13 +124,22 @@ class RobotCore:
             if self.since_fresh >= self.safe_after:
                 self.state = "safe"
                 self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.since_fresh})
-        if self.state == "active":
+        flow = dq
+        if self.state == "active" and self.wave:
+            v = port.draw(self.wave_v)
+            self.tau_d = -self.b * dq - self.sqrt2b * self.wave_v
+            tau_r = -self.b * dq - self.sqrt2b * v
+            flow = self.sqrt2b * dq + v
+            port.send(flow)
+        elif self.state == "active":
             port.add_shortage((self.shortage_weights * dq).dot(dq))
             tau_r = -port.step(dq, -self.tau_d)
         else:
             tau_r = -self.safe_damping * dq
+            if self.wave:
+                flow = np.zeros(self.n)
         out = self.envelope.seal(encode(StatePacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, port.e_in,
-                                                    dq, q)), seq=self.seq, peer=self.cloud_session)
+                                                    flow, q)), seq=self.seq, peer=self.cloud_session)
         self.seq += 1
         self.cycle += 1
         return RobotStep(tau_r, [out])

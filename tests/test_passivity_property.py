@@ -51,28 +51,30 @@ def _check_invariant(result) -> dict[str, np.ndarray]:
     return a
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
        seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]),
-       drift=st.sampled_from(["velocity", "position"]),
+       drift=st.sampled_from(["velocity", "position"]), scheme=st.sampled_from(["energy", "wave"]),
        target=st.tuples(st.floats(0.2, 0.8), st.floats(-0.6, 0.6)))
 def test_observed_energy_never_below_the_shortage_bound(up, down, loss_up, loss_down, seed, variant, drift,
-                                                        target) -> None:
+                                                        scheme, target) -> None:
     sc = load_scenario("planar-fig5", variant=variant, overrides=[
-        "scenario.duration_s=2.0", f"tdpa.drift={drift}", f"reference.point=[{target[0]}, 0.0, {target[1]}]"])
+        "scenario.duration_s=2.0", f"tdpa.drift={drift}", f"tdpa.scheme={scheme}",
+        f"reference.point=[{target[0]}, 0.0, {target[1]}]"])
     result = simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1))
     a = _check_invariant(result)
     if variant == "baseline":
         assert a["S1"][-1] == 0.0 and a["S2"][-1] == 0.0
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=16, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
-       seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]))
-def test_fr3_with_contact_keeps_the_invariant(up, down, loss_up, loss_down, seed, variant) -> None:
+       seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]),
+       scheme=st.sampled_from(["energy", "wave"]))
+def test_fr3_with_contact_keeps_the_invariant(up, down, loss_up, loss_down, seed, variant, scheme) -> None:
     """The same property on the 7-DoF arm with the impedance controller, torque-rate limits and contact."""
-    sc = load_scenario("fr3-circle", variant=variant,
-                       overrides=["scenario.duration_s=1.5", "scenario.evaluation_start_s=0.5"])
+    sc = load_scenario("fr3-circle", variant=variant, overrides=[
+        "scenario.duration_s=1.5", "scenario.evaluation_start_s=0.5", f"tdpa.scheme={scheme}"])
     _check_invariant(simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1)))
 
 

@@ -28,6 +28,7 @@ class CartesianImpedance:
 
     After ``compute``: ``x`` [m], shape (3,); ``damping_power`` [W], the dissipation of the translational
     and rotational dampers (the passivity excess that shortage augmentation may credit, eq. 22);
+    ``damping_matrix`` [N·m·s/rad], shape (n, n): ``J^T D_6 J + d_n N``, the torque's linear gain on dq;
     ``tank`` [J] and ``gamma`` [-] of the posture spring.
     """
 
@@ -53,6 +54,7 @@ class CartesianImpedance:
         self.q_n: np.ndarray | None = None
         self.x = np.zeros(3)
         self.damping_power = 0.0
+        self.damping_matrix = np.zeros((self.model.n, self.model.n))
 
     @classmethod
     def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianImpedance":
@@ -84,4 +86,5 @@ class CartesianImpedance:
         self.gamma = gamma
         self.x = x
         self.damping_power = float(twist @ (self.d6 * twist))
+        self.damping_matrix = jac.T @ (self.d6[:, None] * jac) + self.dn * null
         return tau + gamma * tau_spring - self.dn * n_dq

@@ -13,7 +13,8 @@ class CartesianPD:
 
     kp [N/m], kd [N·s/m]: shape (len(axes),); axes off the task get no stiffness and no damping. After ``compute``: ``x`` is the tool position [m],
     shape (3,), and ``damping_power`` [W] is ``xd^T K_d xd`` with ``xd = J dq``, the controller's
-    own dissipation (its passivity excess, eq. 22).
+    own dissipation (its passivity excess, eq. 22); ``damping_matrix`` [N·m·s/rad], shape (n, n), is
+    ``J^T K_d J``, the torque's linear gain on dq (the wave scheme solves its port with it).
     """
 
     def __init__(self, model: PinocchioModel, axes: str, kp: np.ndarray, kd: np.ndarray) -> None:
@@ -30,6 +31,7 @@ class CartesianPD:
         """As constructed (the PD law keeps no state besides its last outputs)."""
         self.x = np.zeros(3)
         self.damping_power = 0.0
+        self.damping_matrix = np.zeros((self.model.n, self.model.n))
 
     @classmethod
     def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianPD":
@@ -42,4 +44,5 @@ class CartesianPD:
         xd = j @ dq
         self.x = x
         self.damping_power = float(xd @ (self.kd * xd))
+        self.damping_matrix = j.T @ (self.kd[:, None] * j)
         return j.T @ (self.kp * (x_ref - x) + self.kd * (xd_ref - xd))
