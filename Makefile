@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test test-all bench sweep fig8 install clean
+.PHONY: run test test-all bench sweep sweep-schemes fig8 install clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,14 @@ bench: install
 sweep: install
 	$(BIN)/tdpa sweep fr3-circle --rtt-ms 0,20,40,60,80,100,120,140,160,180,200,220,240 \
 		--variants no-tdpa,baseline,modified --seeds 3 --out runs/sweep-fr3
+
+# The energy-vs-wave tables of the README (about 10 minutes on 2 cores).
+sweep-schemes: install
+	$(BIN)/tdpa sweep fr3-circle --rtt-ms 0,40,80,120,160,200,240 --presets 100±50ms,200±100ms,sharp-1500±1100ms \
+		--schemes energy,wave --variants baseline,modified --seeds 3 --jobs 2 --out runs/sweep-schemes-fr3
+	$(BIN)/tdpa sweep planar-fig5 --rtt-ms 0,40,80,120,160,200,240 --presets 100±50ms,200±100ms,sharp-1500±1100ms \
+		--schemes energy,wave --variants baseline,modified --seeds 3 --jobs 2 --set scenario.duration_s=30 \
+		--out runs/sweep-schemes-planar
 
 fig8: install
 	$(BIN)/tdpa sim fr3-circle --variant baseline,modified --out runs/fig8

@@ -113,13 +113,45 @@ def _floats(ctx: click.Context, param: click.Parameter, value: str) -> list[floa
     return out
 
 
+def _floats_or_none(ctx: click.Context, param: click.Parameter, value: str) -> list[float]:
+    return _floats(ctx, param, value) if value.strip() else []
+
+
+def _names(value: str, choices, what: str) -> list[str]:
+    chosen = [v.strip().replace("+-", "±") for v in value.split(",") if v.strip()]
+    for v in chosen:
+        if v not in choices:
+            raise click.BadParameter(f"'{v}' is not a {what}: one of {', '.join(choices)}")
+    return chosen
+
+
+def _presets(ctx: click.Context, param: click.Parameter, value: str) -> list[str]:
+    from netem.spec import DELAY_PRESETS
+
+    return _names(value, DELAY_PRESETS, "delay preset")
+
+
+def _schemes(ctx: click.Context, param: click.Parameter, value: str) -> list[str]:
+    from common.config import SCHEMES
+
+    return _names(value, SCHEMES, "scheme")
+
+
 @main.command(epilog="""\b
 Examples:
   tdpa sweep fr3-circle --rtt-ms 0,20,40,60,80,100,120,140,160,180,200,220,240 \\
       --variants no-tdpa,baseline,modified --seeds 3 --jobs 2 --out runs/sweep
-  tdpa sweep planar-fig5 --rtt-ms 0,100,200 --variants baseline,modified --set tdpa.eta=0.5""")
+  tdpa sweep planar-fig5 --rtt-ms 0,100,200 --variants baseline,modified --set tdpa.eta=0.5
+  tdpa sweep fr3-circle --rtt-ms 80,160 --presets 100±50ms,200±100ms,sharp-1500±1100ms \
+      --schemes energy,wave --seeds 3""")
 @click.argument("scenario")
-@click.option("--rtt-ms", "rtts", required=True, callback=_floats, help="Round-trip delays [ms], comma-separated; split evenly over the two directions.")
+@click.option("--rtt-ms", "rtts", default="", callback=_floats_or_none,
+              help="Round-trip delays [ms], comma-separated; split evenly over the two directions.")
+@click.option("--presets", "presets", default="", callback=_presets,
+              help="Delay presets, comma-separated (100±50ms, 200±100ms, sharp-1500±1100ms; +- for ±), "
+                   "with the scenario's loss.")
+@click.option("--schemes", "schemes", default="", callback=_schemes,
+              help="Channel schemes to compare on the same seeds, comma-separated (energy, wave; default: the scenario's).")
 @click.option("--variants", "variants", default=("baseline,modified",), multiple=True, callback=_variants,
               help="Comma-separated variants (default baseline,modified).")
 @click.option("--seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1 per point.")
@@ -128,9 +160,9 @@ Examples:
 @click.option("--keep-logs", is_flag=True, help="Keep every run's log.npz and summary.json under OUT/runs/.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/sweep-SCENARIO).")
-def sweep(scenario: str, rtts: list[float], variants: list[str], seeds: int, jobs: int | None,
-          overrides: tuple[str, ...], keep_logs: bool, out: Path | None) -> None:
-    """Run SCENARIO at every RTT x variant x seed in lockstep, in parallel.
+def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[str], variants: list[str], seeds: int,
+          jobs: int | None, overrides: tuple[str, ...], keep_logs: bool, out: Path | None) -> None:
+    """Run SCENARIO at every (RTT or preset) x scheme x variant x seed in lockstep, in parallel.
 
     Writes OUT/sweep.csv, OUT/sweep.json (one row per run) and OUT/mse_vs_rtt.png (cf. paper Fig. 7),
     and prints a table of the mean in-plane MSE per RTT and variant.
@@ -139,18 +171,22 @@ def sweep(scenario: str, rtts: list[float], variants: list[str], seeds: int, job
 
     from tdpa.plots import mse_vs_rtt
     from tdpa.report import sweep_table
-    from tdpa.sweep import RunSpec, sweep as run_sweep, write_rows
+    from tdpa.sweep import RunSpec, preset_rtt_ms, sweep as run_sweep, write_rows
 
+    if not rtts and not presets:
+        raise click.UsageError("give --rtt-ms and/or --presets")
     load_scenario(scenario, overrides=list(overrides))  # fail fast, before any process starts
     out = out or Path("runs") / f"sweep-{Path(scenario).stem}"
-    specs = [RunSpec(scenario, rtt, v, s, tuple(overrides)) for rtt in rtts for v in variants for s in range(seeds)]
+    points = [(rtt, "") for rtt in rtts] + [(preset_rtt_ms(p), p) for p in presets]
+    specs = [RunSpec(scenario, rtt, v, s, tuple(overrides), scheme, preset) for rtt, preset in points
+             for scheme in (schemes or [""]) for v in variants for s in range(seeds)]
     jobs = jobs or os.cpu_count() or 1
     with click.progressbar(length=len(specs), label=f"{len(specs)} runs on {jobs} processes",
                            file=sys.stderr) as bar:
         rows = run_sweep(specs, jobs=jobs, runs_dir=out / "runs" if keep_logs else None,
                          on_done=lambda row: bar.update(1))
-    files = write_rows(out, rows, {"scenario": scenario, "rtt_ms": rtts, "variants": variants, "seeds": seeds,
-                                   "overrides": list(overrides)})
+    files = write_rows(out, rows, {"scenario": scenario, "rtt_ms": rtts, "presets": presets, "schemes": schemes,
+                                   "variants": variants, "seeds": seeds, "overrides": list(overrides)})
     files.append(mse_vs_rtt(rows, out / "mse_vs_rtt.png", title=f"{scenario}: in-plane MSE over RTT"))
     click.echo(sweep_table(rows))
     click.echo("wrote " + ", ".join(str(f) for f in files))

@@ -21,7 +21,7 @@ _COLORS = {"no-tdpa": "tab:gray", "baseline": "tab:red", "modified": "tab:blue"}
 
 def mse_vs_rtt(rows: list[dict[str, Any]], path: Path, title: str = "") -> Path:
     """Fig. 7: in-plane MSE over RTT per variant; mean over stable seeds with min-max bars; unstable marked x."""
-    agg = aggregate(rows)
+    agg = [a for a in aggregate(rows) if a["network"] == f"{a['rtt_ms']:g}"]  # RTT points; presets have no x
     fig, ax = plt.subplots(figsize=(7, 4.2))
     top = max((a["mse_max"] for a in agg if a["mse_max"]), default=1e-3)
     for variant in dict.fromkeys(a["variant"] for a in agg):
@@ -31,7 +31,8 @@ def mse_vs_rtt(rows: list[dict[str, Any]], path: Path, title: str = "") -> Path:
         if good:
             x = [a["rtt_ms"] for a in good]
             y = np.array([a["mse_mean"] for a in good])
-            err = np.array([[a["mse_mean"] - a["mse_min"], a["mse_max"] - a["mse_mean"]] for a in good]).T
+            # (clipped: with identical seeds the mean can round to just below the minimum)
+            err = np.maximum(np.array([[a["mse_mean"] - a["mse_min"], a["mse_max"] - a["mse_mean"]] for a in good]).T, 0.0)
             ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=variant, color=color)
         bad = [a["rtt_ms"] for a in pts if a["stable"] < a["runs"]]
         if bad:

@@ -43,18 +43,19 @@ def side_by_side(summaries: list[dict[str, Any]]) -> str:
 
 
 def sweep_table(rows: list[dict[str, Any]]) -> str:
-    """Mean in-plane MSE [m²] per RTT (rows) and variant (columns); 'unstable k/n' where seeds diverged."""
-    from tdpa.sweep import aggregate
+    """Mean in-plane MSE [m²] per network point (rows: RTT or preset) and variant (columns, with the
+    scheme when there are several); 'unstable k/n' where seeds diverged."""
+    from tdpa.sweep import aggregate, series
 
-    agg = {(a["rtt_ms"], a["variant"]): a for a in aggregate(rows)}
-    variants = list(dict.fromkeys(r["variant"] for r in rows))
-    rtts = sorted({r["rtt_ms"] for r in rows})
-    head = ["RTT [ms]", *variants]
+    agg = {(a["network"], a["variant"]): a for a in aggregate(rows)}
+    variants = list(dict.fromkeys(series(r, rows) for r in rows))
+    networks = list(dict.fromkeys(r["network"] for r in sorted(rows, key=lambda r: r["rtt_ms"])))
+    head = ["RTT [ms] / preset", *variants]
     body = []
-    for rtt in rtts:
-        cells = [f"{rtt:g}"]
+    for net in networks:
+        cells = [net]
         for v in variants:
-            a = agg.get((rtt, v))
+            a = agg.get((net, v))
             if a is None:
                 cells.append("")
             elif a["stable"] < a["runs"]:

@@ -1,7 +1,9 @@
-"""Sweeps: every (rtt, variant, seed) of a scenario in lockstep, in parallel processes.
+"""Sweeps: every (network, scheme, variant, seed) of a scenario in lockstep, in parallel processes.
 
-Each run sets the one-way delay of both directions to rtt/2 and keeps the scenario's relative jitter
-(jitter/delay of the uplink; fr3-circle: 5 %). Rows carry the run's summary figures.
+A network point is a round trip or a delay preset. An RTT sets the one-way delay of both directions
+to rtt/2 and keeps the scenario's relative jitter (jitter/delay of the uplink; fr3-circle: 5 %); a
+preset (netem/spec.py's DELAY_PRESETS) replaces both links by ``preset NAME`` with the scenario's
+uplink loss. Rows carry the run's summary figures; ``rtt_ms`` of a preset is its nominal round trip.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any, Callable
 from common.config import load_scenario
 from common.summary import write_summary
 
-COLUMNS = ["rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_error_m", "final_error_m",
+COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_error_m", "final_error_m",
            "alpha_max", "beta_max", "max_drift_rad", "final_drift_rad", "stable", "passivity_ok", "diverged",
            "sim_time_s", "realtime_factor", "contact_force_mean_N", "contact_fraction", "on_surface_fraction",
            "pc_robot_active_frac", "pc_cloud_active_frac", "torque_saturated_steps",
@@ -24,15 +26,40 @@ COLUMNS = ["rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_er
 
 @dataclass(frozen=True)
 class RunSpec:
+    """One run: ``rtt_ms`` [ms] or a delay ``preset`` (then rtt_ms is its nominal round trip);
+    ``scheme`` "" keeps the scenario's."""
+
     scenario: str
     rtt_ms: float
     variant: str
     seed: int
     overrides: tuple[str, ...] = ()
+    scheme: str = ""
+    preset: str = ""
+
+    @property
+    def network(self) -> str:
+        return self.preset or f"{self.rtt_ms:g}"
 
     @property
     def name(self) -> str:
-        return f"rtt{self.rtt_ms:g}-{self.variant}-seed{self.seed}"
+        net = f"preset{self.preset}" if self.preset else f"rtt{self.rtt_ms:g}"
+        return f"{net}-{self.scheme + '-' if self.scheme else ''}{self.variant}-seed{self.seed}"
+
+
+def preset_rtt_ms(preset: str) -> float:
+    """A delay preset's nominal round trip [ms]: twice its mean one-way delay."""
+    from netem.spec import parse_spec
+
+    schedule = parse_spec(f"preset {preset}").schedule
+    return 2.0 * schedule[1] if schedule else 0.0
+
+
+def preset_overrides(scenario: str, preset: str, base: tuple[str, ...] = ()) -> list[str]:
+    """``--set`` overrides that put ``preset`` on both links, with the scenario's uplink loss."""
+    loss = load_scenario(scenario, overrides=list(base)).netem.up.loss_pct
+    spec = f"preset {preset}" + (f" loss {loss:g}%" if loss else "")
+    return [f"netem.{d}.spec='{spec}'" for d in ("up", "down")]
 
 
 def network_overrides(scenario: str, rtt_ms: float, base: tuple[str, ...] = ()) -> list[str]:
@@ -49,13 +76,15 @@ def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
     """Simulate one run and return its sweep row (module level: it runs in worker processes)."""
     from tdpa.lockstep import simulate
 
-    overrides = [*spec.overrides, *network_overrides(spec.scenario, spec.rtt_ms, spec.overrides)]
-    sc = load_scenario(spec.scenario, variant=spec.variant, overrides=overrides, seed=spec.seed)
+    base = (*spec.overrides, *([f"tdpa.scheme={spec.scheme}"] if spec.scheme else []))
+    network = (preset_overrides(spec.scenario, spec.preset, base) if spec.preset
+               else network_overrides(spec.scenario, spec.rtt_ms, base))
+    sc = load_scenario(spec.scenario, variant=spec.variant, overrides=[*base, *network], seed=spec.seed)
     out = runs_dir / spec.name if runs_dir is not None else None
     s = simulate(sc, out_dir=out).summary
     steps = max(s["steps"], 1)
     row = {k: s.get(k) for k in COLUMNS}
-    row.update(rtt_ms=spec.rtt_ms, variant=spec.variant, scheme=sc.tdpa.scheme, seed=spec.seed,
+    row.update(network=spec.network, rtt_ms=spec.rtt_ms, variant=spec.variant, scheme=sc.tdpa.scheme, seed=spec.seed,
                pc_robot_active_frac=s["pc_active_steps"]["robot"] / steps,
                pc_cloud_active_frac=s["pc_active_steps"]["cloud"] / steps)
     return row
@@ -63,7 +92,7 @@ def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
 
 def sweep(specs: list[RunSpec], *, jobs: int, runs_dir: Path | None = None,
           on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Run every spec on ``jobs`` processes; rows come back sorted by (rtt, variant, seed)."""
+    """Run every spec on ``jobs`` processes; rows come back sorted by (rtt, network, scheme, variant, seed)."""
     rows = []
     if jobs <= 1:
         for spec in specs:
@@ -78,7 +107,7 @@ def sweep(specs: list[RunSpec], *, jobs: int, runs_dir: Path | None = None,
                 if on_done:
                     on_done(rows[-1])
     order = {v: i for i, v in enumerate(dict.fromkeys(s.variant for s in specs))}
-    return sorted(rows, key=lambda r: (r["rtt_ms"], order[r["variant"]], r["seed"]))
+    return sorted(rows, key=lambda r: (r["rtt_ms"], r["network"], r["scheme"], order[r["variant"]], r["seed"]))
 
 
 def write_rows(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> list[Path]:
@@ -92,16 +121,25 @@ def write_rows(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> l
     return [out / "sweep.csv", out / "sweep.json"]
 
 
+def series(row: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    """A row's curve: its variant, prefixed by its scheme when the rows hold more than one."""
+    return f"{row['scheme']}/{row['variant']}" if len({r["scheme"] for r in rows}) > 1 else row["variant"]
+
+
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (rtt, variant): mean/min/max MSE over the stable seeds, and how many seeds were stable/passive."""
-    groups: dict[tuple[float, str], list[dict[str, Any]]] = {}
+    """Per (network, scheme, variant): mean/min/max MSE over the stable seeds, how many seeds were
+    stable/passive, and the mean final drift."""
+    groups: dict[tuple[str, float, str], list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["rtt_ms"], r["variant"]), []).append(r)
+        groups.setdefault((r["network"], r["rtt_ms"], series(r, rows)), []).append(r)
     out = []
-    for (rtt, variant), rs in groups.items():
+    for (network, rtt, name), rs in groups.items():
         ok = [r for r in rs if r["stable"] and r["mse_m2"] is not None]
         mse = [r["mse_m2"] for r in ok]
-        out.append({"rtt_ms": rtt, "variant": variant, "runs": len(rs), "stable": len(ok),
+        out.append({"network": network, "rtt_ms": rtt, "variant": name, "scheme": rs[0]["scheme"],
+                    "runs": len(rs), "stable": len(ok),
+                    "final_drift_rad": sum(r["final_drift_rad"] for r in rs) / len(rs),
+                    "final_error_m": sum(r["final_error_m"] for r in rs) / len(rs),
                     "passivity_ok": sum(bool(r["passivity_ok"]) for r in rs),
                     "mse_mean": sum(mse) / len(mse) if mse else None,
                     "mse_min": min(mse) if mse else None, "mse_max": max(mse) if mse else None,

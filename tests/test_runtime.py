@@ -102,3 +102,17 @@ def test_encrypted_and_insecure_runs(flag: str, tmp_path, free_base) -> None:
         s = summary(tmp_path / node)
         assert s["security"]["mode"] == flag.removeprefix("--")
         assert s["packets"]["hostile"] == 0 and s["packets"]["fresh"] > 2500 and s["passivity_ok"]
+
+
+def test_wave_scheme_under_the_sharp_preset_through_the_shim(tmp_path, free_base) -> None:
+    """The issue's real run: the wave scheme, 30 s, one way 1.5 s ± 1.1 s changing sharply, 3 % loss."""
+    res = subprocess.run(tdpa("run", "fr3-circle", "--duration", "30", "--base-port", str(free_base()),
+                              "--netem", "preset sharp-1500±1100ms loss 3%", "--out", str(tmp_path),
+                              "--set", "tdpa.scheme=wave", *FR3), capture_output=True, text=True, timeout=180)
+    assert res.returncode == 0, res.stderr
+    run, robot, cloud = summary(tmp_path), summary(tmp_path / "robot"), summary(tmp_path / "cloud")
+    assert robot["ended"] == "duration" and robot["cycles"] == 30_000 and cloud["ended"] == "duration"
+    assert robot["stable"] and robot["passivity_ok"] and cloud["passivity_ok"]
+    assert run["merged"] and run["passivity_ok"] and run["finite"]
+    assert robot["session"]["established"] and robot["packets"]["hostile"] == 0
+    assert robot["pc_active_steps"] + cloud["pc_active_steps"] > 0  # the wave PCs did act
