@@ -2,7 +2,8 @@
 
 Wire format: a msgpack array ``[version, kind, seq, t_ns, echo_seq, echo_t_ns, e_in, *vectors]``.
 Vectors travel as little-endian float64 bytes, so a peer in any language reads them without a
-schema. ``decode`` either returns a packet or raises :class:`RemoteError`, never anything else.
+schema. In the wave scheme (docs/WAVE.md) the state's ``dq`` carries the wave ``u`` and the command's
+``tau`` the wave ``v``; ``e_in`` is then the sender's cumulative sent wave energy. ``decode`` either returns a packet or raises :class:`RemoteError`, never anything else.
 """
 
 from __future__ import annotations

@@ -26,6 +26,9 @@ def netem_args(spec: NetemSpec) -> list[str]:
     if spec.distribution not in TC_DISTRIBUTIONS:
         raise ConfigError(f"distribution '{spec.distribution}' has no tc table; tc netem has "
                           f"{', '.join(TC_DISTRIBUTIONS)} (gamma is ours: use the shim)")
+    if spec.schedule:
+        raise ConfigError(f"a time-varying delay (schedule {spec.schedule[0]}, or a delay preset) has no tc-netem "
+                          "equivalent: use the shim (--delay-backend shim)")
     args: list[str] = []
     if spec.delay_ms or spec.jitter_ms:
         args += ["delay", f"{spec.delay_ms:g}ms"]

@@ -50,6 +50,8 @@ def test_every_spec_word_maps_to_tc() -> None:
     assert netem_args(parse_spec("loss state 1% 30%")) == ["loss", "state", "1%", "30%"]
     with pytest.raises(ConfigError, match="gamma.*has no tc table"):
         netem_args(parse_spec("delay 4ms 1ms distribution gamma"))
+    with pytest.raises(ConfigError, match="time-varying delay.*use the shim"):
+        netem_args(parse_spec("preset 100±50ms loss 3%"))  # a schedule is never dropped silently
 
 
 def test_change_clear_and_no_ports() -> None:
