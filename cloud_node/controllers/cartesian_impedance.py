@@ -82,7 +82,8 @@ class CartesianImpedance:
         drain = float(dq @ tau_spring)
         budget = self.tank + self.ts * refill
         gamma = 1.0 if self.ts * drain <= budget else max(0.0, budget / (self.ts * drain))
-        self.tank = min(self.tank_max, budget - self.ts * gamma * drain)
+        # (clamped: with gamma = budget / (ts drain) the difference can round to -1e-20)
+        self.tank = min(self.tank_max, max(0.0, budget - self.ts * gamma * drain))
         self.gamma = gamma
         self.x = x
         self.damping_power = float(twist @ (self.d6 * twist))
