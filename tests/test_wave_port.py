@@ -98,9 +98,9 @@ def test_high_damping_over_a_small_wave_impedance_stays_stable() -> None:
     assert s["stable"] and s["passivity_ok"] and s["final_error_m"] < 0.05
 
 
-def _preset(scenario: str, preset: str, variant: str, seconds: float):
+def _preset(scenario: str, preset: str, variant: str, seconds: float, seed: int | None = None):
     spec = f"preset {preset} loss 3%"
-    return load_scenario(scenario, variant=variant, overrides=[
+    return load_scenario(scenario, variant=variant, seed=seed, overrides=[
         "tdpa.scheme=wave", f"netem.up.spec='{spec}'", f"netem.down.spec='{spec}'", f"scenario.duration_s={seconds}",
         f"scenario.evaluation_start_s={min(5.0, seconds / 2)}"])
 
@@ -113,10 +113,11 @@ def test_stable_and_passive_under_every_preset(scenario: str, preset: str, varia
     assert s["stable"] and s["passivity_ok"] and s["finite"] and s["energy_obs_min_J"] >= -1e-9
 
 
-@pytest.mark.parametrize("preset", PRESETS[:2])
+@pytest.mark.parametrize("preset", PRESETS)
 def test_without_its_pc_the_wave_scheme_is_not_passive_under_a_varying_delay(preset: str) -> None:
-    s = simulate(_preset("planar-fig5", preset, "no-tdpa", 30.0)).summary
-    assert not s["passivity_ok"] and s["energy_obs_min_J"] < -0.01
+    # seed 1: under the sharp delay seed 0 happens to stay passive overall (README, "The wave scheme")
+    s = simulate(_preset("planar-fig5", preset, "no-tdpa", 30.0, seed=1)).summary
+    assert not s["passivity_ok"] and s["energy_obs_min_J"] < -0.01 and min(s["w1_min_J"], s["w2_min_J"]) < 0
 
 
 def test_the_position_channel_cuts_the_drift_under_the_sharp_delay() -> None:
