@@ -68,6 +68,7 @@ class CloudCore:
             self.b = np.diag(np.asarray(wave_b, dtype=float).reshape(n_dof))
             self.sqrt2b = np.sqrt(2.0 * np.diag(self.b))
         self.tau_rest = np.zeros(n_dof)  # wave scheme: the previous torque without its damping [N·m]
+        self.damping = np.zeros((n_dof, n_dof))  # wave scheme: the controller's damping matrix [N·m·s/rad]
         self.drift = drift
         self.controller = controller
         self.reference = reference
@@ -150,7 +151,7 @@ class CloudCore:
         s2b = self.sqrt2b
         u = s2b * self.drift.correct(self.dq_rd / s2b, self.q_rd, self.q_c)  # the position channel
         u = self.port.draw(u)
-        damping = self.controller.damping_matrix
+        damping = self.damping  # the controller's, at its last call
         dq_c = np.linalg.solve(self.b + damping, s2b * u + self.tau_rest)
         v = -u - (2.0 / s2b) * (self.tau_rest - damping @ dq_c)  # sqrt(2/b) = 2/sqrt(2b)
         self.port.send(v)
@@ -158,7 +159,8 @@ class CloudCore:
         self.dq_c = dq_c
         self.x_ref, xd_ref = self.reference.at((now_ns - self.t0_ns) * 1e-9)
         self.tau_c = self.controller.compute(self.q_c, dq_c, self.x_ref, xd_ref)
-        self.tau_rest = self.tau_c + self.controller.damping_matrix @ dq_c
+        self.damping = self.controller.damping_matrix
+        self.tau_rest = self.tau_c + self.damping @ dq_c
         out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns,
                                                       self.port.e_in, v)), seq=self.seq, peer=self.robot_session)
         self.seq += 1
@@ -175,5 +177,6 @@ class CloudCore:
             self.dq_c = np.zeros(self.n)
             self.tau_c = np.zeros(self.n)
             self.tau_rest = np.zeros(self.n)
+            self.damping = np.zeros((self.n, self.n))
         self.robot_session = self.rx.peer_session
         self.started, self.t0_ns, self.q_c = True, now_ns, q_r.copy()

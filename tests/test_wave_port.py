@@ -82,7 +82,7 @@ def test_cloud_wave_port_power_is_half_v2_minus_half_u2_with_implicit_damping(pl
     for k in range(3):
         u = np.array([0.2, 0.1 * k])
         state = robot.seal(encode(StatePacket(k, k, -1, -1, 10.0, u, q)), seq=k, peer=0x22)
-        rest, damping = cloud.tau_rest.copy(), cloud.controller.damping_matrix.copy()
+        rest, damping = cloud.tau_rest.copy(), cloud.damping.copy()
         v = dec.decode(opener.open(cloud.step(now_ns=k, inbox=[state]).outbox[0]).payload).tau
         dq_c = cloud.dq_c
         tau_port = rest - damping @ dq_c  # the torque the port exchanged: damping at the new velocity

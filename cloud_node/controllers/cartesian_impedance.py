@@ -54,7 +54,12 @@ class CartesianImpedance:
         self.q_n: np.ndarray | None = None
         self.x = np.zeros(3)
         self.damping_power = 0.0
-        self.damping_matrix = np.zeros((self.model.n, self.model.n))
+        self._jac, self._null = np.zeros((6, self.model.n)), np.zeros((self.model.n, self.model.n))
+
+    @property
+    def damping_matrix(self) -> np.ndarray:
+        """``J^T D_6 J + d_n N`` at the last ``compute`` [N·m·s/rad], shape (n, n) (on demand)."""
+        return self._jac.T @ (self.d6[:, None] * self._jac) + self.dn * self._null
 
     @classmethod
     def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianImpedance":
@@ -87,5 +92,5 @@ class CartesianImpedance:
         self.gamma = gamma
         self.x = x
         self.damping_power = float(twist @ (self.d6 * twist))
-        self.damping_matrix = jac.T @ (self.d6[:, None] * jac) + self.dn * null
+        self._jac, self._null = jac, null
         return tau + gamma * tau_spring - self.dn * n_dq

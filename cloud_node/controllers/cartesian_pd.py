@@ -31,7 +31,13 @@ class CartesianPD:
         """As constructed (the PD law keeps no state besides its last outputs)."""
         self.x = np.zeros(3)
         self.damping_power = 0.0
-        self.damping_matrix = np.zeros((self.model.n, self.model.n))
+        self._j = np.zeros((3, self.model.n))
+
+    @property
+    def damping_matrix(self) -> np.ndarray:
+        """``J^T K_d J`` at the last ``compute`` [N·m·s/rad], shape (n, n) (computed on demand: only
+        the wave scheme asks)."""
+        return self._j.T @ (self.kd[:, None] * self._j)
 
     @classmethod
     def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianPD":
@@ -44,5 +50,5 @@ class CartesianPD:
         xd = j @ dq
         self.x = x
         self.damping_power = float(xd @ (self.kd * xd))
-        self.damping_matrix = j.T @ (self.kd[:, None] * j)
+        self._j = j
         return j.T @ (self.kp * (x_ref - x) + self.kd * (xd_ref - xd))
