@@ -110,3 +110,24 @@ def test_sigint_to_tdpa_run_completes_every_log(tmp_path, free_base) -> None:
         assert not (tmp_path / node / "log.part").exists()  # complete: log.npz replaced the stream
         with np.load(tmp_path / node / "log.npz") as log:
             assert len(log["t"]) == s[rows] > 2000
+
+
+def test_robot_killed_then_restarted_the_cloud_starts_a_new_session(tmp_path, free_base, key_file) -> None:
+    base = free_base()
+    cloud = start_node("cloud", base, tmp_path / "cloud", 12.0, key_file)
+    wait_running(tmp_path / "cloud")
+    first = start_node("robot", base, tmp_path / "robot1", 30.0, key_file)
+    wait_running(tmp_path / "robot1")
+    time.sleep(2.0)
+    first.send_signal(signal.SIGKILL)
+    first.wait(timeout=10)
+    second = start_node("robot", base, tmp_path / "robot2", 4.0, key_file)
+    assert second.wait(timeout=60) == 0
+    cloud.send_signal(signal.SIGTERM)
+    assert cloud.wait(timeout=30) == 0
+    c, r2 = summary(tmp_path / "cloud"), summary(tmp_path / "robot2")
+    assert c["session"]["robot_sessions"] == 2 and c["robot_link"]["new_sessions"] == 1
+    assert [e["event"] for e in c["robot_link"]["events"]][:3] == ["robot lost", "robot back", "new session"]
+    assert c["session"]["robot_session_at_end"] == r2["security"]["session"] and c["passivity_ok"]
+    assert r2["session"]["established"] and r2["safe_mode"]["entered"] == 0
+    assert r2["command_success_rate"]["overall"] > 0.95 and r2["stable"] and r2["passivity_ok"]
