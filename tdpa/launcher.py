@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from common.config import Scenario
+from common.envelope import Security
 from common.errors import ConfigError, LocalError
 from common.keyfile import generate_key, write_key
 from common.node_report import NO_CLEAN_EXIT
@@ -107,9 +108,11 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
         security_args = ["--insecure"]
     else:
         if key_file is None:
+            key = generate_key()
+            Security("encrypt" if encrypt else "mac", key)  # e.g. --encrypt without its package: say so here
             fd, name = tempfile.mkstemp(prefix="tdpa-run-", suffix=".key")  # mode 0600
             os.close(fd)
-            temp_key = key_file = write_key(Path(name), generate_key(), overwrite=True)
+            temp_key = key_file = write_key(Path(name), key, overwrite=True)
         security_args = ["--key-file", str(key_file)] + (["--encrypt"] if encrypt else [])
     cmds = node_commands(scenario_arg, overrides, base=base, duration=duration, out=out,
                          netem=None if use_tc else netem, security_args=security_args)
