@@ -25,7 +25,7 @@ import numpy as np
 from cloud_node.core import CloudCore
 from common.config import Scenario
 from common.envelope import Security, new_session_id
-from common.node_report import packets, port_figures, rtt_ms, start_outputs, write_outputs
+from common.node_report import identity, packets, port_figures, rtt_ms, start_outputs, write_outputs
 from common.runlog import RunLog
 from common.realtime import enter_loop, leave_loop
 from common.scheduler import FixedRateScheduler
@@ -78,8 +78,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     sched = FixedRateScheduler(ts_ns, capacity=capacity, sleep=arrivals)
     port = core.port
     end_reason = "duration"
-    ident = {"node": "cloud", "scenario": scenario.scenario.name, "variant": scenario.variant,
-             "security": {"mode": security.mode, "session": f"{session_id:016x}"}}
+    ident = identity("cloud", scenario, security, session_id)
     stream = start_outputs(out, log, ident)
     realtime = enter_loop(sched, rt_priority, cpu)
     (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from common.config import Scenario
+from common.envelope import Security
 from common.passivity_port import PassivityPort
 from common.receiver import Receiver
 from common.runlog import LogStream, RunLog
@@ -54,9 +56,15 @@ def port_figures(port: PassivityPort, side: int) -> dict:
             coef: port.coef_max, "pc_active_steps": port.active_steps}
 
 
+def identity(node: str, scenario: Scenario, security: Security, session: int) -> dict:
+    """The fields that name a node's run in its summaries: node, scenario, variant, security."""
+    return {"node": node, "scenario": scenario.scenario.name, "variant": scenario.variant,
+            "security": {"mode": security.mode, "session": f"{session:016x}"}}
+
+
 def start_outputs(out: Path, log: RunLog, summary: dict) -> LogStream:
     """Before the loop: a start-up ``summary.json`` that says the run has not ended cleanly (a kill -9
-    leaves it), and the streamed ``log.part``. ``summary``: the node's identity fields."""
+    leaves it), and the streamed ``log.part``. ``summary``: the node's :func:`identity`."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "log.npz").unlink(missing_ok=True)  # a folder reused: never leave an older complete log
     write_summary(out / "summary.json", {**summary, "ended": NO_CLEAN_EXIT, "pid": os.getpid(),

@@ -18,7 +18,8 @@ import numpy as np
 
 from common.config import Scenario
 from common.envelope import Security, new_session_id
-from common.node_report import packets, port_figures, rtt_ms, start_outputs, success_rate, write_outputs
+from common.node_report import (identity, packets, port_figures, rtt_ms, start_outputs, success_rate,
+                                 write_outputs)
 from common.runlog import RunLog
 from common.realtime import enter_loop, leave_loop
 from common.scheduler import FixedRateScheduler
@@ -54,8 +55,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     diverged = ""
     end_reason = "duration"
     port = core.port
-    ident = {"node": "robot", "scenario": scenario.scenario.name, "variant": scenario.variant,
-             "security": {"mode": security.mode, "session": f"{session_id:016x}"}}
+    ident = identity("robot", scenario, security, session_id)
     stream = start_outputs(out, log, ident)
     realtime = enter_loop(sched, rt_priority, cpu)
     (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now

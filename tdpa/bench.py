@@ -36,6 +36,13 @@ COMPONENTS = {
 }
 
 
+def _report(path: Path, results: dict[str, Any], lines: list[str]) -> str:
+    """Write a benchmark's results to ``path`` and return its printed lines, the file named last."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_summary(path, results)
+    return "\n".join([*lines, f"wrote {path}"])
+
+
 def reference_unit_s(n: int = 20000) -> float:
     """Seconds per unit of a fixed small-vector workload, alike in kind to a lockstep step."""
     a, b = np.arange(7.0), np.ones((7, 7))
@@ -90,10 +97,7 @@ def lockstep_bench(*, repeat: int, out: Path) -> str:
     results["fr3_profile_share"] = prof
     lines.append("fr3-circle profile (share of profiled time):")
     lines += [f"  {k:28s} {v * 100:5.1f} %" for k, v in sorted(prof.items(), key=lambda kv: -kv[1])]
-    out.mkdir(parents=True, exist_ok=True)
-    write_summary(out / "bench.json", results)
-    lines.append(f"wrote {out / 'bench.json'}")
-    return "\n".join(lines)
+    return _report(out / "bench.json", results, lines)
 
 
 def realtime_bench(*, duration: float, out: Path, base_port: int = 47100) -> str:
@@ -130,10 +134,7 @@ def realtime_bench(*, duration: float, out: Path, base_port: int = 47100) -> str
         lines.append(f"  {label:28s} success rate {cs['overall']:.4f} (worst 100 cycles {cs['worst_window']:.2f}); "
                      f"MSE real {run.get('mse_m2', float('nan')):.3g} m2 vs lockstep {lock['mse_m2']:.3g} m2; "
                      f"passivity {'ok' if run.get('passivity_ok') else 'VIOLATED'}; {entry['realtime']['policy']}")
-    out.mkdir(parents=True, exist_ok=True)
-    write_summary(out / "bench_realtime.json", results)
-    lines.append(f"wrote {out / 'bench_realtime.json'}")
-    return "\n".join(lines)
+    return _report(out / "bench_realtime.json", results, lines)
 
 
 def _timed_stream(dest: tuple[str, int], recv_port: int, n: int, period_s: float = 1e-3) -> tuple[np.ndarray, int]:
@@ -221,10 +222,7 @@ def netem_bench(*, packets: int, out: Path, base_port: int = 47200) -> str:
                      f"(baseline {baseline_us:.0f} us removed) p50 {e['p50']:6.0f} us, p99 {e['p99']:6.0f} us, "
                      f"mean {e['mean']:6.0f} us; std {entry['std_ms']:.3f} ms; loss {entry['loss_pct']:.2f} % "
                      f"(configured {loss_pct:g} %, {sent} sent)")
-    out.mkdir(parents=True, exist_ok=True)
-    write_summary(out / "bench_netem.json", {"packets": packets, "baseline_us": baseline_us, "cases": results})
-    lines.append(f"wrote {out / 'bench_netem.json'}")
-    return "\n".join(lines)
+    return _report(out / "bench_netem.json", {"packets": packets, "baseline_us": baseline_us, "cases": results}, lines)
 
 
 def fuzz_bench(*, duration: float, packets: int, out: Path, base_port: int = 47300) -> str:
@@ -250,10 +248,7 @@ def fuzz_bench(*, duration: float, packets: int, out: Path, base_port: int = 473
     for node, reasons in res["check"].items():
         lines.append(f"    {node}: " + ", ".join(f"{r} {v['expected']}/{v['counted']}" for r, v in sorted(reasons.items())))
     lines.append(f"  every hostile datagram counted under its reason: {'yes' if res['all_counted'] else 'NO'}")
-    out.mkdir(parents=True, exist_ok=True)
-    write_summary(out / "bench_fuzz.json", res)
-    lines.append(f"wrote {out / 'bench_fuzz.json'}")
-    return "\n".join(lines)
+    return _report(out / "bench_fuzz.json", res, lines)
 
 
 def auth_bench(*, packets: int, out: Path, repeat: int = 7) -> str:
@@ -292,7 +287,4 @@ def auth_bench(*, packets: int, out: Path, repeat: int = 7) -> str:
         lines.append(f"  {mode:9s} seal {seal_us:5.2f} us, open {open_us:5.2f} us, {len(sealed)} bytes on the wire "
                      f"(per 1 kHz cycle and node: {seal_us + open_us:.2f} us = "
                      f"{(seal_us + open_us) / 10:.2f} % of the 1 ms period)")
-    out.mkdir(parents=True, exist_ok=True)
-    write_summary(out / "bench_auth.json", results)
-    lines.append(f"wrote {out / 'bench_auth.json'}")
-    return "\n".join(lines)
+    return _report(out / "bench_auth.json", results, lines)
