@@ -240,7 +240,10 @@ def _wait_ready(folder: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -
     deadline = time.monotonic() + timeout_s
     while not (folder / "ready").exists():
         if proc.poll() is not None or time.monotonic() > deadline:
-            raise LocalError(f"tdpa run did not start: {proc.stderr.read() if proc.stderr else ''}")
+            if proc.poll() is None:
+                proc.kill()  # stuck: its stderr ends only when it does
+            _, err = proc.communicate()
+            raise LocalError(f"tdpa run did not start: {(err or '').strip()[-500:]}")
         time.sleep(0.02)
 
 
