@@ -5,7 +5,10 @@ the deadline, then spins. Every cycle's period and compute time go into a preall
 A cycle that starts more than half a period after its deadline is *missed*; when a cycle overruns by
 whole periods, each skipped slot is missed too and the schedule stays on its grid (no burst to catch
 up). libfranka stops after 20 consecutive missed cycles; the caller treats that as fatal.
-The clock and the sleep are injectable, so tests drive it with a fake clock.
+Each cycle's work is also timed on the thread's CPU clock: the largest gap between its wall time and
+its CPU time (``compute_us.off_cpu_max``) is how long the process stood still, runnable or not,
+in the middle of its work, which tells a stall of the machine from work that took long.
+The clocks and the sleep are injectable, so tests drive it with a fake clock.
 """
 
 from __future__ import annotations
@@ -25,13 +28,17 @@ class FixedRateScheduler:
 
     def __init__(self, period_ns: int = 1_000_000, *, capacity: int = 600_000, spin_ns: int = 200_000,
                  clock: Callable[[], int] = time.monotonic_ns,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep,
+                 cpu_clock: Callable[[], int] = time.thread_time_ns) -> None:
         if period_ns <= 0 or capacity <= 0 or not 0 <= spin_ns < period_ns:
             raise LocalError(f"bad scheduler settings: period_ns={period_ns}, capacity={capacity}, spin_ns={spin_ns}")
         self.period = period_ns
         self.spin = spin_ns
         self.clock = clock
         self.sleep = sleep
+        self.cpu_clock = cpu_clock
+        self._cpu_start = 0
+        self.off_cpu_max_ns = 0  # the longest wall-minus-CPU time of one cycle's work
         self._starts = np.zeros(capacity, dtype=np.int64)
         self._compute = np.zeros(capacity, dtype=np.int64)
         self.capacity = capacity
@@ -73,6 +80,7 @@ class FixedRateScheduler:
         self.deadline = deadline + self.period
         self._start = now
         self._starts[self.cycles % self.capacity] = now
+        self._cpu_start = self.cpu_clock()
         return now
 
     def nudge(self, delta_ns: int, limit_ns: int = 20_000) -> int:
@@ -83,7 +91,11 @@ class FixedRateScheduler:
 
     def done(self) -> None:
         """Mark the end of this cycle's work (its compute time)."""
-        self._compute[self.cycles % self.capacity] = self.clock() - self._start
+        wall = self.clock() - self._start
+        off_cpu = wall - (self.cpu_clock() - self._cpu_start)
+        if off_cpu > self.off_cpu_max_ns:
+            self.off_cpu_max_ns = off_cpu
+        self._compute[self.cycles % self.capacity] = wall
         self.cycles += 1
 
     def stats(self) -> dict:
@@ -98,7 +110,7 @@ class FixedRateScheduler:
             "period_error_us": {"p50": float(np.percentile(err, 50)), "p99": float(np.percentile(err, 99)),
                                 "p999": float(np.percentile(err, 99.9)), "max": float(err.max())},
             "compute_us": {"p50": float(np.percentile(comp, 50)), "p99": float(np.percentile(comp, 99)),
-                           "max": float(comp.max())},
+                           "max": float(comp.max()), "off_cpu_max": self.off_cpu_max_ns / 1e3},
             "missed_deadlines": self.missed,
             "max_consecutive_missed": self.max_consecutive_missed,
         }

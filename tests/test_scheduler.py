@@ -84,3 +84,19 @@ def test_ring_buffer_keeps_the_last_cycles() -> None:
 def test_bad_settings() -> None:
     with pytest.raises(LocalError, match="bad scheduler settings"):
         FixedRateScheduler(MS, spin_ns=2 * MS)
+
+
+def test_time_off_the_cpu_in_the_middle_of_a_cycle_is_reported() -> None:
+    clock, cpu = FakeClock(), FakeClock(tick=0)  # the wall clock's reads cost 1 us each
+    s = _sched(clock, cpu_clock=cpu)
+    s.wait()
+    clock.now += 300_000  # work: the wall clock and the thread's CPU clock advance together
+    cpu.now += 300_000
+    s.done()
+    s.wait()
+    clock.now += 25 * MS  # a stall: 25 ms of wall time, 0.2 ms of it on the CPU
+    cpu.now += 200_000
+    s.done()
+    st = s.stats()
+    assert st["compute_us"]["max"] == pytest.approx(25_000, abs=5)
+    assert st["compute_us"]["off_cpu_max"] == pytest.approx(24_800, abs=5)
