@@ -11,6 +11,7 @@ import numpy as np
 from common.config import Scenario
 from common.envelope import Security
 from common.passivity_port import PassivityPort
+from common.wave_port import WavePort
 from common.receiver import Receiver
 from common.runlog import LogStream, RunLog
 from common.summary import PASSIVITY_TOL_J, write_summary
@@ -48,12 +49,15 @@ def success_rate(fresh: np.ndarray, window: int = 100) -> dict:
     return {"overall": float(f.mean()), "worst_window": worst, "window_cycles": window}
 
 
-def port_figures(port: PassivityPort, side: int) -> dict:
-    """A node's passivity figures: its port's ``W >= 0`` at every step (with the running-max rule,
-    this side's share of the channel's passivity), the lowest W, the PC's peak and activity."""
+def port_figures(port: PassivityPort | WavePort, side: int) -> dict:
+    """A node's passivity figures: its port's ``W >= 0`` at every step where its PC could act (with
+    the running-max rule, this side's share of the channel's passivity), the lowest W over all steps,
+    the largest deficit the epsilon gate left (a flow below sqrt(epsilon), which the PC cannot divide
+    by; the next ungated step repairs it), the PC's peak and activity."""
     coef = "alpha_max" if side == 1 else "beta_max"
-    return {"passivity_ok": port.w_min >= -PASSIVITY_TOL_J, f"w{side}_min_J": port.w_min,
-            coef: port.coef_max, "pc_active_steps": port.active_steps}
+    return {"passivity_ok": port.w_min_acting >= -PASSIVITY_TOL_J, f"w{side}_min_J": port.w_min,
+            "gated_deficit_max_J": port.gated_deficit_max, coef: port.coef_max,
+            "pc_active_steps": port.active_steps, "pc_gated_steps": port.gated_steps}
 
 
 def identity(node: str, scenario: Scenario, security: Security, session: int) -> dict:

@@ -51,6 +51,8 @@ class PassivityPort:
         self.new_session()
         self.coef_max = 0.0
         self.w_min = 0.0  # the lowest balance after control [J], over every session
+        self.w_min_acting = 0.0  # the same over the steps where the PC could act (not gated)
+        self.gated_deficit_max = 0.0  # [J] the largest deficit the epsilon gate left standing
         self.active_steps = 0
         self.gated_steps = 0
 
@@ -89,6 +91,7 @@ class PassivityPort:
             self.e_out -= ts * p
         w = self.e_peer - self.e_out + self.e_diss + self.shortage
         coef = 0.0
+        gated = False
         if w < 0.0 and self.enabled:
             acted_on = v if self.impedance else f
             x2 = acted_on.dot(acted_on)
@@ -101,10 +104,15 @@ class PassivityPort:
                     self.coef_max = coef
             else:
                 self.gated_steps += 1
+                gated = True
         self.coef = coef
         self.w = w
         if w < self.w_min:
             self.w_min = w
+        if gated:
+            self.gated_deficit_max = max(self.gated_deficit_max, -w)
+        elif w < self.w_min_acting:
+            self.w_min_acting = w
         if coef == 0.0:
             return f if self.impedance else v
         return f + coef * v if self.impedance else v + coef * f

@@ -56,8 +56,10 @@ class WavePort:
         self.new_session()
         self.coef_max = 0.0
         self.w_min = 0.0
+        self.w_min_acting = 0.0  # (no gate here: the same as w_min; kept for the summaries' common fields)
+        self.gated_deficit_max = 0.0
         self.active_steps = 0
-        self.gated_steps = 0  # (no gate here; kept for the summaries' common fields)
+        self.gated_steps = 0
 
     def new_session(self) -> None:
         """Zero the energy accounting with the peer; the statistics carry on (see PassivityPort)."""
@@ -98,7 +100,7 @@ class WavePort:
             self.coef_max = self.coef
         self.w = self.e_peer - (self.e_out - self.e_diss)
         if self.w < self.w_min:
-            self.w_min = self.w
+            self.w_min = self.w_min_acting = self.w
         return x
 
     @property

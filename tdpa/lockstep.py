@@ -139,6 +139,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         "command_success_rate": robot.command_success_rate(),
         "safe_mode": robot.safe_mode_summary(),
         "pc_gated_steps": {"robot": rp.gated_steps, "cloud": cp.gated_steps},
+        "gated_deficit_max_J": {"robot": rp.gated_deficit_max, "cloud": cp.gated_deficit_max},
         "torque_saturated_steps": plant.saturated_steps,
         "torque_rate_limited_steps": plant.rate_limited_steps,
         "velocity_limited_steps": plant.velocity_limited_steps,

@@ -71,6 +71,7 @@ def test_epsilon_gate_blocks_division_and_records_the_residual() -> None:
     np.testing.assert_array_equal(out, a(-1.0))
     assert port.coef == 0.0 and port.gated_steps == 1
     assert port.w == pytest.approx(-0.5e-7) and port.w_min == port.w
+    assert port.gated_deficit_max == pytest.approx(0.5e-7) and port.w_min_acting == 0.0  # the gate's, not the PC's
     # the next ungated step repairs the whole cumulative deficit
     port.step(a(1.0), a(0.0))
     assert port.coef > 0.0 and port.w == pytest.approx(0.0, abs=1e-15)
@@ -84,6 +85,7 @@ def test_disabled_port_observes_but_never_acts() -> None:
     out = port.step(a(1.0), a(-2.0))
     np.testing.assert_array_equal(out, a(-2.0))
     assert port.coef == 0.0 and port.w == -1.0 and port.w_min == -1.0 and port.active_steps == 0
+    assert port.w_min_acting == -1.0  # nothing gated it: a disabled port's deficit counts
 
 
 def test_reset_zeroes_every_energy() -> None:
