@@ -25,9 +25,9 @@ import numpy as np
 from cloud_node.core import CloudCore
 from common.config import Scenario
 from common.envelope import Security, new_session_id
-from common.node_report import identity, packets, port_figures, rtt_ms, start_outputs, write_outputs
+from common.node_report import begin_loop, identity, packets, port_figures, rtt_ms, write_outputs
 from common.runlog import RunLog
-from common.realtime import enter_loop, leave_loop
+from common.realtime import leave_loop
 from common.scheduler import FixedRateScheduler
 from common.udp_endpoint import UdpEndpoint
 
@@ -79,10 +79,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     port = core.port
     end_reason = "duration"
     ident = identity("cloud", scenario, security, session_id)
-    stream = start_outputs(out, log, ident)
-    realtime = enter_loop(sched, rt_priority, cpu)
-    (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
-    sched.start()
+    stream, realtime = begin_loop(out, log, ident, sched, rt_priority, cpu)
     t0 = None
     k = 0  # cycles since this process started
     j = 0  # cycles since the session started: the run's duration and the log count these

@@ -11,6 +11,8 @@ import numpy as np
 from common.config import Scenario
 from common.envelope import Security
 from common.passivity_port import PassivityPort
+from common.realtime import enter_loop
+from common.scheduler import FixedRateScheduler
 from common.wave_port import WavePort
 from common.receiver import Receiver
 from common.runlog import LogStream, RunLog
@@ -74,6 +76,18 @@ def start_outputs(out: Path, log: RunLog, summary: dict) -> LogStream:
     write_summary(out / "summary.json", {**summary, "ended": NO_CLEAN_EXIT, "pid": os.getpid(),
                                          "started_unix_s": time.time()})
     return LogStream(log, out / "log.part")
+
+
+def begin_loop(out: Path, log: RunLog, ident: dict, sched: FixedRateScheduler, rt_priority: int | None,
+               cpu: int | None) -> tuple[LogStream, dict]:
+    """Everything between a node's set-up and its first cycle: the start-up outputs, the real-time
+    policy (:func:`common.realtime.enter_loop`), the 'ready' file a launcher waits for, the first
+    deadline. Returns the log stream and the policy that took effect."""
+    stream = start_outputs(out, log, ident)
+    realtime = enter_loop(sched, rt_priority, cpu)
+    (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
+    sched.start()
+    return stream, realtime
 
 
 def write_outputs(out: Path, log: RunLog, summary: dict, stream: LogStream) -> None:

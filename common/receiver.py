@@ -128,7 +128,7 @@ class Receiver:
 
     def _drop(self, reason: str, why: str) -> None:
         setattr(self.counters, reason, getattr(self.counters, reason) + 1)
-        self.last_error = why if why != reason else reason
+        self.last_error = why
 
     def _new_session(self, sender: int) -> None:
         if self.peer_session:

@@ -18,10 +18,10 @@ import numpy as np
 
 from common.config import Scenario
 from common.envelope import Security, new_session_id
-from common.node_report import (identity, packets, port_figures, rtt_ms, start_outputs, success_rate,
+from common.node_report import (begin_loop, identity, packets, port_figures, rtt_ms, success_rate,
                                  write_outputs)
 from common.runlog import RunLog
-from common.realtime import enter_loop, leave_loop
+from common.realtime import leave_loop
 from common.scheduler import FixedRateScheduler
 from common.udp_endpoint import UdpEndpoint
 from robot_node.core import RobotCore
@@ -56,10 +56,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     end_reason = "duration"
     port = core.port
     ident = identity("robot", scenario, security, session_id)
-    stream = start_outputs(out, log, ident)
-    realtime = enter_loop(sched, rt_priority, cpu)
-    (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
-    sched.start()
+    stream, realtime = begin_loop(out, log, ident, sched, rt_priority, cpu)
     t0 = None
     k = 0
     try:
