@@ -44,7 +44,8 @@ def wait_running(folder: Path, timeout_s: float = 60.0) -> int:
 def scheduling_stall(*nodes: dict) -> bool:
     """True if a node's loop stood still for more than 10 ms although no cycle's own work took 10 ms of
     CPU: the process was runnable at real-time priority and not scheduled (this box is a shared 2-vCPU
-    VM), between cycles or in the middle of one (its wall time 5 ms beyond its CPU time)."""
+    VM), between cycles or in the middle of one (its wall time 5 ms beyond its CPU time). Pass every
+    node of a run: time the hypervisor steals may be booked as the guest thread's CPU time."""
     return any(n["loop"]["period_error_us"]["max"] > 10_000
                and (n["loop"]["compute_us"]["max"] < 10_000 or n["loop"]["compute_us"]["off_cpu_max"] > 5_000)
                for n in nodes)

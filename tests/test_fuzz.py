@@ -56,6 +56,8 @@ def test_a_live_run_under_100k_hostile_datagrams(tmp_path, free_base) -> None:
     for node in ("robot", "cloud"):
         a, c = attacked[node]["loop"], clean[node]["loop"]
         assert a["missed_deadlines"] <= 2 * c["missed_deadlines"] + 100, (a, c)
-        assert a["max_consecutive_missed"] < 20 or scheduling_stall(attacked[node])
+        # a freeze of the VM stops both processes at once; time it steals may be booked to the thread as
+        # CPU time, so it can show as a long cycle in one node and as a gap between cycles in the other
+        assert a["max_consecutive_missed"] < 20 or scheduling_stall(attacked["robot"], attacked["cloud"])
     assert r["command_success_rate"]["overall"] >= rc["command_success_rate"]["overall"] - 0.02
     assert abs(attacked[""]["mse_m2"] / clean[""]["mse_m2"] - 1.0) < 0.2
