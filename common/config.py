@@ -185,6 +185,9 @@ class TdpaSection:
     k_pos [1/s]: drift gain, a scalar, a diagonal (n,) or a full (n, n) matrix; I - ts*K_pos must be Schur.
     shortage: passivity-shortage augmentation (eq. 24) with share eta in [0, 1] (energy scheme only).
     epsilon: gate on |v|^2 or |f|^2 below which the PC does not divide.
+    robot_w_max_J [J]: the most energy the robot's port may hold for release (its W1; energy scheme);
+    a surplus is cut (common/passivity_port.py), so no burst of late packets releases more at once;
+    inf: no bound.
     wave_b [N·m·s/rad]: the wave impedance b, a scalar or one per joint (wave scheme).
     delay_rate_bound: Remark 1's d̄ in [0, 1): a static gain sqrt(1 - d̄) on incoming waves (wave scheme).
     """
@@ -197,6 +200,7 @@ class TdpaSection:
     shortage: bool = True
     eta: float = 0.6
     epsilon: float = 1e-14
+    robot_w_max_J: float = 1.0
     wave_b: tuple[float, ...] = (5.0,)
     delay_rate_bound: float = 0.0
 
@@ -210,6 +214,8 @@ class TdpaSection:
         if not 0.0 <= self.eta <= 1.0:
             raise ConfigError(f"eta = {self.eta} must lie in [0, 1] (paper eq. 25)")
         _positive(self.epsilon, "epsilon", allow_zero=True)
+        if not self.robot_w_max_J > 0:
+            raise ConfigError(f"robot_w_max_J = {self.robot_w_max_J} must be > 0 [J] (inf: no bound)")
         rows = [r if isinstance(r, tuple) else None for r in self.k_pos]
         if any(r is not None for r in rows) and (any(r is None for r in rows) or any(len(r) != len(rows) for r in rows)):
             raise ConfigError("k_pos must be a scalar, a list (diagonal) or a square list of lists")

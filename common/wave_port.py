@@ -58,8 +58,11 @@ class WavePort:
         self.w_min = 0.0
         self.w_min_acting = 0.0  # (no gate here: the same as w_min; kept for the summaries' common fields)
         self.gated_deficit_max = 0.0
+        self.limited_deficit_max = 0.0  # (no bounds or w_max here either)
+        self.e_cut = 0.0
         self.active_steps = 0
         self.gated_steps = 0
+        self.limited_steps = 0
 
     def new_session(self) -> None:
         """Zero the energy accounting with the peer; the statistics carry on (see PassivityPort)."""

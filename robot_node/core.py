@@ -1,7 +1,10 @@
 """The robot core, sans-IO: received command bytes and the plant state in, torque and state bytes out.
 
 Per step (DESIGN.md §2, robot side): hold-last command, running-max peer energy, shortage credit
-``eta*ts*dq^T D dq``, impedance PC ``tau_r = tau_d - alpha*dq_r``, then one state packet.
+``eta*ts*dq^T D dq``, impedance PC ``tau_r = tau_d - alpha*dq_r``, then one state packet. Given the
+actuators' torque limits (``tau_bounds``), the observer books ``clip(tau_d)``, the torque the motors
+can apply, and the PC's damping stays within the limits; the balance is bounded by ``w_max`` of the
+port (``tdpa.robot_w_max_J``), so a burst of late packets cannot release more than that at once.
 
 Session and safety, as a small state machine:
 
@@ -101,8 +104,13 @@ class RobotCore:
                    safe_damping=np.asarray(r.safe_damping_nms), safe_after=r.safe_after_cycles,
                    wave_b=t.wave_impedance(len(damping)) if t.scheme == "wave" else None)
 
-    def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray) -> RobotStep:
-        """One control cycle. q [rad], dq [rad/s], shape (n,); now_ns: this node's clock [ns]."""
+    def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray,
+             tau_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> RobotStep:
+        """One control cycle. q [rad], dq [rad/s], shape (n,); now_ns: this node's clock [ns].
+
+        tau_bounds: (lo, hi) [N·m], shape (n,) each: the torques the actuators can apply this cycle
+        (:meth:`robot_node.plant.MujocoPlant.torque_bounds`). The energy scheme's observer then books
+        the command clipped to them, and its PC stays within them."""
         pkt = self.rx.take(inbox)
         port = self.port
         if pkt is not None:
@@ -133,7 +141,11 @@ class RobotCore:
             port.send(flow)
         elif self.state == "active":
             port.add_shortage((self.shortage_weights * dq).dot(dq))
-            tau_r = -port.step(dq, -self.tau_d)
+            if tau_bounds is None:
+                tau_r = -port.step(dq, -self.tau_d)
+            else:
+                lo, hi = tau_bounds
+                tau_r = -port.step(dq, -np.minimum(np.maximum(self.tau_d, lo), hi), bounds=(-hi, -lo))
         else:
             tau_r = -self.safe_damping * dq
             if self.wave:

@@ -9,6 +9,9 @@ import numpy as np
 
 from common.errors import ConfigError
 
+# [N·m] a torque on a limit up to rounding (as torque_bounds() gives it) does not count as the limit biting
+LIMIT_TOL_NM = 1e-9
+
 
 class MujocoPlant:
     """A torque-controlled arm in MuJoCo whose every hinge joint has one ``motor`` actuator.
@@ -57,6 +60,10 @@ class MujocoPlant:
         self.saturated_steps = 0  # steps in which any joint hit its torque limit
         self.rate_limited_steps = 0  # steps in which the torque-rate limit bit
         self.velocity_limited_steps = 0  # steps in which any joint exceeded its velocity limit
+        # [J] cumulative ts*(-dq)·(applied - commanded): what the rate and torque limits changed in the
+        # energy at the robot's port (the observer books the commanded torque), and its lowest value
+        self.limiter_energy = 0.0
+        self.limiter_energy_min = 0.0
         self.reset(keyframe=keyframe, q0=q0)
 
     @classmethod
@@ -79,10 +86,13 @@ class MujocoPlant:
                 mujoco.mj_resetDataKeyframe(m, d, key)
         mujoco.mj_forward(m, d)
         self._last_tau = np.zeros(self.n)  # the rate limiter starts from rest
+        self._g_step = self.gravity().copy()
 
     def sense(self) -> None:
-        """Compute position- and velocity-dependent quantities at the current state (mj_step1)."""
+        """Compute position- and velocity-dependent quantities at the current state (mj_step1),
+        and g(q) for this step's compensation and bounds."""
         mujoco.mj_step1(self.model, self.data)
+        self._g_step = self.gravity().copy()
         if self.velocity_limits is not None and (np.abs(self.data.qvel) > self.velocity_limits).any():
             self.velocity_limited_steps += 1
 
@@ -111,19 +121,32 @@ class MujocoPlant:
         mujoco.mj_rne(m, g, 0, self._g)
         return self._g
 
+    def torque_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The torques without gravity [N·m] the actuators can apply at this step (after ``sense()``):
+        (lo, hi), shape (n,) each, the torque limits less g(q). :meth:`apply` passes a torque in
+        this box unchanged but for the rate limit, which acts after the PC as libfranka's does (its
+        effect on the energy is ``limiter_energy``)."""
+        return -self.tau_limit - self._g_step, self.tau_limit - self._g_step
+
     def apply(self, tau: np.ndarray) -> None:
         """Command ``tau`` [N·m] (without gravity) plus gravity compensation and integrate (mj_step2)."""
+        commanded = tau
         if self.max_delta:
             last = self._last_tau
             if np.abs(tau - last).max() > self.max_delta:
                 self.rate_limited_steps += 1
                 tau = np.minimum(np.maximum(tau, last - self.max_delta), last + self.max_delta)
             self._last_tau = tau
-        total = tau + self.gravity()
+        total = tau + self._g_step
         limit = self.tau_limit
-        if np.abs(total).max() > self._limit_min and (np.abs(total) > limit).any():
+        if np.abs(total).max() > self._limit_min + LIMIT_TOL_NM and (np.abs(total) > limit + LIMIT_TOL_NM).any():
             self.saturated_steps += 1
             total = np.minimum(np.maximum(total, -limit), limit)
+            tau = total - self._g_step
+        if tau is not commanded:
+            # the energy the limits kept in the channel (> 0) or released beyond the command (< 0)
+            self.limiter_energy -= self.ts * self.data.qvel.dot(tau - commanded)
+            self.limiter_energy_min = min(self.limiter_energy_min, self.limiter_energy)
         self.data.ctrl[:] = total if self._order is None else total[self._order]
         mujoco.mj_step2(self.model, self.data)
 

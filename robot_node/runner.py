@@ -71,7 +71,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             plant.sense()
             q, dq = plant.q, plant.dq
             fresh_before = core.rx.counters.fresh
-            step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq)
+            step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_bounds=plant.torque_bounds())
             for data in step.outbox:
                 endpoint.send(data)
             speed = math.sqrt(dq.dot(dq))
@@ -120,6 +120,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "torque_saturated_steps": plant.saturated_steps,
         "torque_rate_limited_steps": plant.rate_limited_steps,
         "velocity_limited_steps": plant.velocity_limited_steps,
+        "limiter_energy_J": plant.limiter_energy, "limiter_energy_min_J": plant.limiter_energy_min,
     }
     write_outputs(out, log, summary, stream)
     return summary

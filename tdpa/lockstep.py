@@ -82,7 +82,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
             diverged_reason = f"joint speed |dq_r| = {speed:.3g} rad/s > {speed_limit:g}" if speed > speed_limit \
                 else "non-finite robot state"
             break
-        rs = robot.step(now_ns=now, inbox=down_ch.receive(now), q=q, dq=dq)
+        rs = robot.step(now_ns=now, inbox=down_ch.receive(now), q=q, dq=dq, tau_bounds=plant.torque_bounds())
         for data in rs.outbox:
             up_ch.send(now, data)
         cs = cloud.step(now_ns=now, inbox=up_ch.receive(now))
@@ -140,9 +140,13 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         "safe_mode": robot.safe_mode_summary(),
         "pc_gated_steps": {"robot": rp.gated_steps, "cloud": cp.gated_steps},
         "gated_deficit_max_J": {"robot": rp.gated_deficit_max, "cloud": cp.gated_deficit_max},
+        "pc_limited_steps": rp.limited_steps,
+        "limited_deficit_max_J": rp.limited_deficit_max,
+        "w1_cut_J": rp.e_cut,
         "torque_saturated_steps": plant.saturated_steps,
         "torque_rate_limited_steps": plant.rate_limited_steps,
         "velocity_limited_steps": plant.velocity_limited_steps,
+        "limiter_energy_J": plant.limiter_energy, "limiter_energy_min_J": plant.limiter_energy_min,
         "passivity_tol_J": PASSIVITY_TOL_J,
         "packets": _packets(up_ch, down_ch, robot, cloud),
         "config": {"tdpa": asdict(scenario.tdpa), "reference": asdict(scenario.reference),

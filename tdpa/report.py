@@ -27,6 +27,8 @@ _ROWS = [
     ("beta_max", "beta_max", lambda v: f"{v:.3g}"),
     ("energy_obs_min_J", "min E_obs [J]", lambda v: f"{v:.3g}"),
     ("shortage_J", "shortage S1+S2 [J]", lambda v: f"{v:.3g}"),
+    ("w1_cut_J", "W1 cut at w_max [J]", lambda v: f"{v:.3g}"),
+    ("limiter_energy_min_J", "rate limiter min [J]", lambda v: f"{v:.3g}"),
     ("sim_time_s", "simulated [s]", lambda v: f"{v:.2f}"),
     ("realtime_factor", "real-time factor", lambda v: f"{v:.0f}x"),
 ]
@@ -94,6 +96,7 @@ def run_report(out, run: dict[str, Any]) -> str:
             sm, cs = s["safe_mode"], s["command_success_rate"]
             extra = (f"; success {cs['overall']:.4f} (worst 100: {cs['worst_window']:.2f}); safe mode "
                      f"{sm['entered']}x (max latency {sm['max_latency_cycles']} cycles); "
+                     f"rate limiter min {s.get('limiter_energy_min_J', 0.0):.3g} J; "
                      f"{'stable' if s['stable'] else 'UNSTABLE: ' + str(s['diverged'])}")
         rtt = s["rtt_ms"]
         lines.append(f"  {name}: {lp['cycles']} cycles, period error p50/p99/p99.9/max "

@@ -54,6 +54,22 @@ def test_robot_applies_nothing_before_the_first_command_and_sends_state(planar) 
     np.testing.assert_array_equal(pkt.q, [0.1, 0.2])
 
 
+def test_robot_books_the_torque_the_actuators_can_apply(planar) -> None:
+    """A command beyond the torque limits: the observer books the clipped torque, not the commanded
+    one (energy the robot never received), and what the PC outputs stays within the limits."""
+    robot = _robot(planar)
+    ts = planar.scenario.ts_s
+    bounds = (np.array([-2.0, -2.0]), np.array([2.0, 2.0]))
+    out = robot.step(now_ns=0, inbox=[_cmd(0, [50.0, 1.0], e_in=10.0)], q=Z, dq=np.array([1.0, 0.0]),
+                     tau_bounds=bounds)
+    assert robot.port.e_out == pytest.approx(ts * 2.0)  # 2 N·m at 1 rad/s, not 50
+    np.testing.assert_array_equal(out.tau, [2.0, 1.0])  # the energy was there: no PC
+    robot = _robot(planar)
+    out = robot.step(now_ns=0, inbox=[_cmd(0, [50.0, -50.0])], q=Z, dq=np.array([1.0, -0.01]), tau_bounds=bounds)
+    assert robot.port.e_out == pytest.approx(ts * 2.02)
+    assert np.all(out.tau >= bounds[0]) and np.all(out.tau <= bounds[1]) and robot.port.w == pytest.approx(0.0)
+
+
 def test_robot_holds_last_and_drops_stale_replayed_and_garbage(planar) -> None:
     robot = _robot(planar)
     robot.step(now_ns=0, inbox=[_cmd(5, [1.0, 2.0], e_in=3.0)], q=Z, dq=Z)

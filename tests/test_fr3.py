@@ -99,6 +99,22 @@ def test_torque_rate_and_velocity_limits_bite_and_are_counted() -> None:
     assert plant.velocity_limited_steps == 1
 
 
+def test_torque_bounds_pass_unchanged_and_the_limiter_energy_is_booked() -> None:
+    plant = MujocoPlant(SCENE, "tool", keyframe="circle_start")
+    plant.sense()
+    lo, hi = plant.torque_bounds()
+    np.testing.assert_allclose(lo + plant.gravity(), -plant.tau_limit)  # the limits less g(q)
+    np.testing.assert_allclose(hi + plant.gravity(), plant.tau_limit)
+    plant.apply(hi)
+    assert plant.saturated_steps == 0 and plant.limiter_energy == 0.0
+    plant = MujocoPlant(SCENE, "tool", keyframe="circle_start", rate_limit=1000.0)
+    plant.sense()
+    plant.data.qvel[0] = 2.0
+    plant.apply(np.array([-5.0, 0, 0, 0, 0, 0, 0]))  # from rest: only -1 N·m gets through
+    # the limiter applied 4 N·m more along +dq_1 than commanded: 4 N·m * 2 rad/s * 1 ms released
+    assert plant.limiter_energy == pytest.approx(-8e-3) and plant.limiter_energy_min == pytest.approx(-8e-3)
+
+
 def _controller(ts: float = 1e-3, overrides: tuple[str, ...] = ()) -> CartesianImpedance:
     cfg = load_scenario("fr3-circle", overrides=list(overrides)).controller
     return CartesianImpedance.from_config(cfg, PinocchioModel(FR3, "tool"), ts)

@@ -42,15 +42,21 @@ def test_lockstep(case: str, variant: str) -> None:
         assert p["duplicated"] - p["in_flight"] <= p["replayed"] <= p["duplicated"]
 
 
-# The energy scheme under the sharp delay is not reliably stable in real runs: in 1 of 11 it tripped the
-# 10 rad/s joint-speed guard at 27 s (passive and bounded throughout; its robot PC's alpha reached 6.7e8
-# at near-zero joint speed, through the torque-rate limiter). Issue 6 stays open on it; the case runs
-# with `make test-all`, and the default suite runs the sharp real run with the wave scheme (test_runtime).
-REAL_CASES = [pytest.param("sharp", marks=pytest.mark.slow), "bursty-loss", "reorder-dup"]
+@pytest.mark.parametrize("seed", [2, 17, 21])
+def test_lockstep_sharp_over_seeds(seed: int) -> None:
+    """Seeds whose sharp walk tripped the 10 rad/s joint-speed guard, passive throughout, before the
+    robot's observer booked the torque limits (17: a wrist command of 42 N·m booked, 12 applied) and
+    before the robot's balance was bounded by tdpa.robot_w_max_J (2, 21: 14 and 19 J released at once
+    by a burst of late packets)."""
+    spec = HARSH["sharp"]
+    sc = load_scenario("fr3-circle", overrides=[f"netem.up.spec='{spec}'", f"netem.down.spec='{spec}'",
+                                                "scenario.duration_s=30", f"scenario.seed={seed}"])
+    s = simulate(sc, record=False).summary
+    assert s["stable"] and s["w1_min_J"] >= -1e-9 and s["pc_limited_steps"] == 0
 
 
 @pytest.mark.realtime
-@pytest.mark.parametrize("case", REAL_CASES)
+@pytest.mark.parametrize("case", list(HARSH))
 def test_real_run_of_30_s(case: str, tmp_path, free_base) -> None:
     res = subprocess.run(tdpa("run", "fr3-circle", "--duration", "30", "--base-port", str(free_base()),
                               "--netem", HARSH[case], "--out", str(tmp_path), *FR3),

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from common.errors import LocalError
 from common.passivity_port import PassivityPort
@@ -101,7 +104,74 @@ def test_reset_zeroes_every_energy() -> None:
     ({"kind": "impedence", "ts_s": 0.001}, "not one of"),
     ({"kind": "impedance", "ts_s": 0.0}, "ts_s must be > 0"),
     ({"kind": "impedance", "ts_s": 0.001, "epsilon": -1.0}, "epsilon"),
+    ({"kind": "impedance", "ts_s": 0.001, "w_max": 0.0}, "w_max"),
 ])
 def test_construction_is_validated(kwargs, message) -> None:
     with pytest.raises(LocalError, match=message):
         PassivityPort(**kwargs)
+
+
+def test_bounds_keep_the_pc_in_the_box_and_it_still_clears_the_deficit() -> None:
+    port = PassivityPort("impedance", TS)
+    # p = 1*(-2) + 1*(-2) = -4 W -> E_out = 2 J, W = -2; unbounded alpha = 2/(0.5*2) = 2 -> f_hat = (0, 0)
+    out = port.step(a(1.0, 1.0), a(-2.0, -2.0), bounds=(a(-9.0, -9.0), a(-1.5, 9.0)))
+    # the first component stops at its bound -1.5 (0.5 W); the second carries the other 3.5 W: c = 3.5
+    np.testing.assert_allclose(out, a(-1.5, 1.5))
+    assert port.coef == pytest.approx(3.5) and port.w == 0.0 and port.limited_steps == 0
+    assert port.e_diss == pytest.approx(2.0) and port.w_min_acting == 0.0
+
+
+def test_bounds_too_tight_carry_the_deficit_and_count_it() -> None:
+    port = PassivityPort("impedance", TS)
+    out = port.step(a(1.0, 0.0), a(-2.0, 5.0), bounds=(a(-9.0, -9.0), a(-1.5, 9.0)))  # W = -1 J
+    np.testing.assert_allclose(out, a(-1.5, 5.0))  # at its bound; the still component is not moved
+    assert port.e_diss == pytest.approx(0.25) and port.w == pytest.approx(-0.75)
+    assert port.limited_steps == 1 and port.limited_deficit_max == pytest.approx(0.75)
+    assert port.w_min_acting == 0.0  # kept apart from the unbounded PC's record, as the gate's is
+    port.receive_peer_energy(1.0)
+    port.step(a(0.0, 0.0), a(-2.0, 5.0))  # the deficit was carried: W = 1 - 1 + 0.25 = 0.25
+    assert port.w == pytest.approx(0.25)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.floats(-3, 3), st.floats(0, 4), st.floats(0, 4), st.floats(-1, 1)),
+                min_size=1, max_size=7),
+       st.floats(1e-3, 50.0))
+def test_bounded_pc_is_the_least_damping_that_the_box_allows(comps, deficit) -> None:
+    """Any box around the effort: the output stays in it, every component moves only against the
+    flow (so what the PC books is dissipated), the deficit is cleared exactly whenever the box allows
+    it, and otherwise every moving component sits at its bound."""
+    v = np.array([c[3] for c in comps])
+    f = np.array([c[0] for c in comps])
+    lo, hi = f - np.array([c[1] for c in comps]), f + np.array([c[2] for c in comps])
+    port = PassivityPort("impedance", TS)
+    port.e_out = deficit  # W = -deficit before the step's own power
+    out = port.step(v, f, bounds=(lo, hi))
+    w_before = -deficit + TS * min(v.dot(f), 0.0)
+    assert np.all(out >= lo - 1e-12) and np.all(out <= hi + 1e-12)
+    assert np.all((out - f) * v >= -1e-12)
+    booked = port.e_diss
+    assert booked == pytest.approx(TS * (out - f).dot(v), rel=1e-9, abs=1e-12)
+    if v.dot(v) <= port.epsilon:
+        return
+    reach = TS * np.where(v > 0, hi - f, f - lo).dot(np.abs(v))
+    if reach >= -w_before * (1 + 1e-9):
+        assert port.w == 0.0 and port.limited_steps == 0
+        assert booked == pytest.approx(-w_before, rel=1e-9)
+    elif reach < -w_before * (1 - 1e-9):
+        assert port.limited_steps == 1 and port.w == pytest.approx(w_before + reach, abs=1e-9)
+        moving = v * v > 0  # (a component whose square underflows does not move)
+        np.testing.assert_allclose(out[moving], np.where(v > 0, hi, lo)[moving])
+
+
+def test_w_max_cuts_a_burst_of_peer_energy_for_good() -> None:
+    port = PassivityPort("impedance", TS, w_max=1.0)
+    port.receive_peer_energy(14.0)  # e.g. the newest of a burst of late packets
+    port.step(a(0.0), a(0.0))
+    assert port.w == 1.0 and port.e_cut == pytest.approx(13.0)
+    port.step(a(1.0), a(-6.0))  # takes 3 J: only 1 J is there, the PC dissipates the other 2
+    assert port.w == pytest.approx(0.0) and port.e_diss == pytest.approx(2.0)
+    port.receive_peer_energy(14.5)  # 0.5 J more: W = 14.5 - 3 + 2 - 13
+    port.step(a(0.0), a(0.0))
+    assert port.w == pytest.approx(0.5)
+    assert math.isinf(PassivityPort("impedance", TS).w_max)  # no bound unless asked

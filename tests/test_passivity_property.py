@@ -55,11 +55,11 @@ def _check_invariant(result) -> dict[str, np.ndarray]:
 @given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
        seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]),
        drift=st.sampled_from(["velocity", "position"]), scheme=st.sampled_from(["energy", "wave"]),
-       target=st.tuples(st.floats(0.2, 0.8), st.floats(-0.6, 0.6)))
+       target=st.tuples(st.floats(0.2, 0.8), st.floats(-0.6, 0.6)), w_max=st.sampled_from(["0.01", "1.0", "inf"]))
 def test_observed_energy_never_below_the_shortage_bound(up, down, loss_up, loss_down, seed, variant, drift,
-                                                        scheme, target) -> None:
+                                                        scheme, target, w_max) -> None:
     sc = load_scenario("planar-fig5", variant=variant, overrides=[
-        "scenario.duration_s=2.0", f"tdpa.drift={drift}", f"tdpa.scheme={scheme}",
+        "scenario.duration_s=2.0", f"tdpa.drift={drift}", f"tdpa.scheme={scheme}", f"tdpa.robot_w_max_J={w_max}",
         f"reference.point=[{target[0]}, 0.0, {target[1]}]"])
     result = simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1))
     a = _check_invariant(result)
@@ -72,7 +72,8 @@ def test_observed_energy_never_below_the_shortage_bound(up, down, loss_up, loss_
        seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]),
        scheme=st.sampled_from(["energy", "wave"]))
 def test_fr3_with_contact_keeps_the_invariant(up, down, loss_up, loss_down, seed, variant, scheme) -> None:
-    """The same property on the 7-DoF arm with the impedance controller, torque-rate limits and contact."""
+    """The same property on the 7-DoF arm with the impedance controller, torque and torque-rate limits
+    (the observer booking the torque limits, the PC bounded by them) and contact."""
     sc = load_scenario("fr3-circle", variant=variant, overrides=[
         "scenario.duration_s=1.5", "scenario.evaluation_start_s=0.5", f"tdpa.scheme={scheme}"])
     _check_invariant(simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1)))
