@@ -58,10 +58,11 @@ def port_figures(port: PassivityPort | WavePort, side: int) -> dict:
     below sqrt(epsilon), which the PC cannot divide by; the next ungated step repairs it), the PC's
     peak and activity, and what the ``w_max`` bound cut."""
     coef = "alpha_max" if side == 1 else "beta_max"
-    return {"passivity_ok": max(port.w_min_acting, -port.limited_deficit_max) >= -PASSIVITY_TOL_J,
+    return {"passivity_ok": min(port.w_min_acting, -port.limited_deficit_max) >= -PASSIVITY_TOL_J,
             f"w{side}_min_J": port.w_min, "gated_deficit_max_J": port.gated_deficit_max, coef: port.coef_max,
             "pc_active_steps": port.active_steps, "pc_gated_steps": port.gated_steps,
-            "pc_limited_steps": port.limited_steps, f"w{side}_cut_J": port.e_cut}
+            "pc_limited_steps": port.limited_steps, "limited_deficit_max_J": port.limited_deficit_max,
+            f"w{side}_cut_J": port.e_cut}
 
 
 def identity(node: str, scenario: Scenario, security: Security, session: int) -> dict:

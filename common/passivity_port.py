@@ -78,7 +78,7 @@ class PassivityPort:
         self.shortage = 0.0  # [J] passivity-shortage credit S
         self.e_cut = 0.0  # [J] cut from the balance above w_max
         self.coef = 0.0  # last alpha [N·m·s/rad] or beta [rad/(N·m·s)]
-        self.w = 0.0  # balance after this step's control [J]; < 0 only where the gate blocked or disabled
+        self.w = 0.0  # balance after this step's control [J]; < 0 only where gated, bounded or disabled
 
     def receive_peer_energy(self, e_in_peer: float) -> None:
         """Take a peer's cumulative input energy; only ever a running maximum (safe under reordering)."""
@@ -96,7 +96,7 @@ class PassivityPort:
         v: flow, shape (n,). f: effort, shape (n,).
         Returns ``f + alpha*v`` (impedance) or ``v + beta*f`` (admittance), shape (n,).
         bounds: (lo, hi), shape (n,) each, the box the modified variable can take (the actuators'
-        torque and torque-rate limits on the robot); the unmodified variable must lie in it. The PC
+        torque limits on the robot); the unmodified variable must lie in it. The PC
         then moves each component only as far as its bound and dissipates what that delivers; a
         deficit it cannot clear is carried, as the gate's is (``limited_steps``).
         """

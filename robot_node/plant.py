@@ -61,7 +61,7 @@ class MujocoPlant:
         self.rate_limited_steps = 0  # steps in which the torque-rate limit bit
         self.velocity_limited_steps = 0  # steps in which any joint exceeded its velocity limit
         # [J] cumulative ts*(-dq)·(applied - commanded): what the rate and torque limits changed in the
-        # energy at the robot's port (the observer books the commanded torque), and its lowest value
+        # energy at the robot's port (its observer books the torque the core commands), and its lowest value
         self.limiter_energy = 0.0
         self.limiter_energy_min = 0.0
         self.reset(keyframe=keyframe, q0=q0)
