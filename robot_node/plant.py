@@ -150,6 +150,12 @@ class MujocoPlant:
         self.data.ctrl[:] = total if self._order is None else total[self._order]
         mujoco.mj_step2(self.model, self.data)
 
+    def limit_figures(self) -> dict[str, float]:
+        """The summary figures of the limits: steps in which each bit, and the limiter energy [J]."""
+        return {"torque_saturated_steps": self.saturated_steps, "torque_rate_limited_steps": self.rate_limited_steps,
+                "velocity_limited_steps": self.velocity_limited_steps, "limiter_energy_J": self.limiter_energy,
+                "limiter_energy_min_J": self.limiter_energy_min}
+
     def contact_force(self) -> float:
         """Normal force [N] on the tool body's colliding geoms in the last step (after ``apply``)."""
         m, d = self.model, self.data

@@ -117,10 +117,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         "stable": not diverged,
         "diverged": diverged or None,
         **port_figures(port, 1),
-        "torque_saturated_steps": plant.saturated_steps,
-        "torque_rate_limited_steps": plant.rate_limited_steps,
-        "velocity_limited_steps": plant.velocity_limited_steps,
-        "limiter_energy_J": plant.limiter_energy, "limiter_energy_min_J": plant.limiter_energy_min,
+        **plant.limit_figures(),
     }
     write_outputs(out, log, summary, stream)
     return summary
