@@ -8,6 +8,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
+from common import runlog
+
 FR3 = ["--set", "scenario.evaluation_start_s=1.0"]
 
 
@@ -49,3 +53,20 @@ def scheduling_stall(*nodes: dict) -> bool:
     return any(n["loop"]["period_error_us"]["max"] > 10_000
                and (n["loop"]["compute_us"]["max"] < 10_000 or n["loop"]["compute_us"]["off_cpu_max"] > 5_000)
                for n in nodes)
+
+
+def machine_stall_ms(run: Path, node: str) -> float:
+    """The longest pause [ms] between two cycles of ``node``'s loop (``run/node``'s log) during which the
+    other node's loop lost at least 5 ms as well, 0 if none: the machine stood still, not the node. On
+    this VM such a pause may be booked as the stalled thread's CPU time, which :func:`scheduling_stall`
+    cannot tell from work; in every one seen, the other node's cycles came 1.5-6 ms apart meanwhile,
+    where they otherwise keep within 1.5 ms."""
+    other = "cloud" if node == "robot" else "robot"
+    t, o = runlog.load(run / node)["t_clock"], runlog.load(run / other)["t_clock"]
+    og = np.diff(o)
+    longest = 0.0
+    for j in np.flatnonzero(np.diff(t) > 0.010):
+        overlap = (o[1:] > t[j]) & (o[:-1] < t[j + 1]) & (og > 0.0015)
+        if np.sum(og[overlap] - 0.001) >= 0.005:
+            longest = max(longest, float(t[j + 1] - t[j]) * 1e3)
+    return longest

@@ -8,7 +8,7 @@ import pytest
 from common.codec import StatePacket, encode, max_payload
 from common.envelope import ROLE_CLOUD, ROLE_ROBOT, TAG_BYTES, HEADER_BYTES, Envelope, Security
 from common.errors import LocalError
-from nodes import scheduling_stall
+from nodes import machine_stall_ms, scheduling_stall
 from tdpa.fuzz import CATEGORIES, HostileFactory, LoopbackSniffer, fuzz_run
 
 SEC = Security("mac", bytes(range(32)))
@@ -37,6 +37,22 @@ def test_without_captures_the_mutations_fall_back_to_garbage() -> None:
     assert factory.make("reflected", b"x" * 40, None)[1] == "garbage"
 
 
+def _logs(tmp_path, robot: np.ndarray, cloud: np.ndarray):
+    for node, t in (("robot", robot), ("cloud", cloud)):
+        (tmp_path / node).mkdir(parents=True)
+        np.savez(tmp_path / node / "log.npz", t_clock=t)
+    return tmp_path
+
+
+def test_a_freeze_of_the_machine_is_told_from_a_slow_node(tmp_path) -> None:
+    grid = np.arange(1000) * 1e-3
+    paused = np.concatenate([grid[:500], grid[589:]])  # one 90 ms pause of the robot's loop
+    disturbed = np.concatenate([grid[:500], 0.5 + np.arange(30) * 3e-3, grid[590:]])  # cloud cycles 3 ms apart
+    assert machine_stall_ms(_logs(tmp_path / "a", paused, disturbed), "robot") == pytest.approx(90.0)
+    assert machine_stall_ms(_logs(tmp_path / "b", paused, grid), "robot") == 0.0  # the cloud kept time: the robot's own
+    assert machine_stall_ms(_logs(tmp_path / "c", grid, disturbed), "robot") == 0.0  # no pause to explain
+
+
 @pytest.mark.realtime
 def test_a_live_run_under_100k_hostile_datagrams(tmp_path, free_base) -> None:
     try:
@@ -55,9 +71,12 @@ def test_a_live_run_under_100k_hostile_datagrams(tmp_path, free_base) -> None:
     # within the noise of the clean run: deadline misses, runs of misses, success rate, tracking
     for node in ("robot", "cloud"):
         a, c = attacked[node]["loop"], clean[node]["loop"]
-        assert a["missed_deadlines"] <= 2 * c["missed_deadlines"] + 100, (a, c)
         # a freeze of the VM stops both processes at once; time it steals may be booked to the thread as
-        # CPU time, so it can show as a long cycle in one node and as a gap between cycles in the other
-        assert a["max_consecutive_missed"] < 20 or scheduling_stall(attacked["robot"], attacked["cloud"])
+        # CPU time, so it can show as a long cycle in one node and as a gap between cycles in the other,
+        # or as cycles 2-6 ms apart there: the misses such a freeze explains are not the attack's
+        frozen = machine_stall_ms(tmp_path / "attacked", node)
+        assert a["missed_deadlines"] - frozen <= 2 * c["missed_deadlines"] + 100, (a, c, frozen)
+        assert (a["max_consecutive_missed"] - frozen < 20
+                or scheduling_stall(attacked["robot"], attacked["cloud"])), (node, a, frozen)
     assert r["command_success_rate"]["overall"] >= rc["command_success_rate"]["overall"] - 0.02
     assert abs(attacked[""]["mse_m2"] / clean[""]["mse_m2"] - 1.0) < 0.2

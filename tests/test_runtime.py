@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from nodes import FR3, scheduling_stall, start_node, summary, tdpa
+from nodes import FR3, machine_stall_ms, scheduling_stall, start_node, summary, tdpa
 
 pytestmark = pytest.mark.realtime
 
@@ -31,7 +31,8 @@ def _run(tmp_path: Path, free_base, *extra: str, duration: float = 5.0) -> tuple
                                    "--out", str(out), *FR3, *extra), capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
         robot, cloud = summary(out / "robot"), summary(out / "cloud")
-        if _loop_kept_up(robot, cloud) or not scheduling_stall(robot, cloud):
+        stalled = scheduling_stall(robot, cloud) or any(machine_stall_ms(out, n) for n in ("robot", "cloud"))
+        if _loop_kept_up(robot, cloud) or not stalled:
             break
     return summary(out), robot, cloud
 
