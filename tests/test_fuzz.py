@@ -73,8 +73,8 @@ def test_a_live_run_under_100k_hostile_datagrams(tmp_path, free_base) -> None:
         a, c = attacked[node]["loop"], clean[node]["loop"]
         # a freeze of the VM stops both processes at once; time it steals may be booked to the thread as
         # CPU time, so it can show as a long cycle in one node and as a gap between cycles in the other,
-        # or as cycles 2-6 ms apart there: the misses such a freeze explains are not the attack's
-        frozen = machine_stall_ms(tmp_path / "attacked", node)
+        # or as cycles 1.5-6 ms apart there: the misses such a freeze explains are not the attack's
+        frozen = machine_stall_ms(tmp_path / "attacked", node)  # [ms] = slots of the 1 ms period
         assert a["missed_deadlines"] - frozen <= 2 * c["missed_deadlines"] + 100, (a, c, frozen)
         assert (a["max_consecutive_missed"] - frozen < 20
                 or scheduling_stall(attacked["robot"], attacked["cloud"])), (node, a, frozen)
