@@ -55,18 +55,19 @@ def scheduling_stall(*nodes: dict) -> bool:
                for n in nodes)
 
 
-def machine_stall_ms(run: Path, node: str) -> float:
-    """The longest pause [ms] between two cycles of ``node``'s loop (``run/node``'s log) during which the
-    other node's loop lost at least 5 ms as well, 0 if none: the machine stood still, not the node. On
-    this VM such a pause may be booked as the stalled thread's CPU time, which :func:`scheduling_stall`
-    cannot tell from work; in every one seen, the other node's cycles came 1.5-6 ms apart meanwhile,
-    where they otherwise keep within 1.5 ms."""
-    other = "cloud" if node == "robot" else "robot"
-    t, o = runlog.load(run / node)["t_clock"], runlog.load(run / other)["t_clock"]
-    og = np.diff(o)
-    longest = 0.0
-    for j in np.flatnonzero(np.diff(t) > 0.010):
-        overlap = (o[1:] > t[j]) & (o[:-1] < t[j + 1]) & (og > 0.0015)
-        if np.sum(og[overlap] - 0.001) >= 0.005:
-            longest = max(longest, float(t[j + 1] - t[j]) * 1e3)
+def machine_stall_ms(run: Path) -> dict[str, float]:
+    """Per node of ``run`` (its robot's and cloud's logs), the longest pause [ms] between two cycles of
+    its loop during which the other node's loop lost at least 5 ms as well, 0 if none: the machine stood
+    still, not the node. On this VM such a pause may be booked as the stalled thread's CPU time, which
+    :func:`scheduling_stall` cannot tell from work; in every one seen, the other node's cycles came
+    1.5-6 ms apart meanwhile, where they otherwise keep within 1.5 ms."""
+    clocks = {node: runlog.load(run / node)["t_clock"] for node in ("robot", "cloud")}
+    longest = dict.fromkeys(clocks, 0.0)
+    for node, other in (("robot", "cloud"), ("cloud", "robot")):
+        t, o = clocks[node], clocks[other]
+        og = np.diff(o)
+        for j in np.flatnonzero(np.diff(t) > 0.010):
+            overlap = (o[1:] > t[j]) & (o[:-1] < t[j + 1]) & (og > 0.0015)
+            if np.sum(og[overlap] - 0.001) >= 0.005:
+                longest[node] = max(longest[node], float(t[j + 1] - t[j]) * 1e3)
     return longest

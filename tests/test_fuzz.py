@@ -48,9 +48,9 @@ def test_a_freeze_of_the_machine_is_told_from_a_slow_node(tmp_path) -> None:
     grid = np.arange(1000) * 1e-3
     paused = np.concatenate([grid[:500], grid[589:]])  # one 90 ms pause of the robot's loop
     disturbed = np.concatenate([grid[:500], 0.5 + np.arange(30) * 3e-3, grid[590:]])  # cloud cycles 3 ms apart
-    assert machine_stall_ms(_logs(tmp_path / "a", paused, disturbed), "robot") == pytest.approx(90.0)
-    assert machine_stall_ms(_logs(tmp_path / "b", paused, grid), "robot") == 0.0  # the cloud kept time: the robot's own
-    assert machine_stall_ms(_logs(tmp_path / "c", grid, disturbed), "robot") == 0.0  # no pause to explain
+    assert machine_stall_ms(_logs(tmp_path / "a", paused, disturbed)) == {"robot": pytest.approx(90.0), "cloud": 0.0}
+    assert machine_stall_ms(_logs(tmp_path / "b", paused, grid))["robot"] == 0.0  # the cloud kept time: the robot's own
+    assert machine_stall_ms(_logs(tmp_path / "c", grid, disturbed))["robot"] == 0.0  # no pause to explain
 
 
 @pytest.mark.realtime
@@ -69,12 +69,13 @@ def test_a_live_run_under_100k_hostile_datagrams(tmp_path, free_base) -> None:
     r, rc = attacked["robot"], clean["robot"]
     assert r["stable"] and r["passivity_ok"] and attacked["cloud"]["passivity_ok"] and attacked[""]["passivity_ok"]
     # within the noise of the clean run: deadline misses, runs of misses, success rate, tracking
+    frozen_ms = machine_stall_ms(tmp_path / "attacked")  # [ms] = slots of the 1 ms period
     for node in ("robot", "cloud"):
         a, c = attacked[node]["loop"], clean[node]["loop"]
         # a freeze of the VM stops both processes at once; time it steals may be booked to the thread as
         # CPU time, so it can show as a long cycle in one node and as a gap between cycles in the other,
         # or as cycles 1.5-6 ms apart there: the misses such a freeze explains are not the attack's
-        frozen = machine_stall_ms(tmp_path / "attacked", node)  # [ms] = slots of the 1 ms period
+        frozen = frozen_ms[node]
         assert a["missed_deadlines"] - frozen <= 2 * c["missed_deadlines"] + 100, (a, c, frozen)
         assert (a["max_consecutive_missed"] - frozen < 20
                 or scheduling_stall(attacked["robot"], attacked["cloud"])), (node, a, frozen)

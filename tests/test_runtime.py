@@ -31,7 +31,7 @@ def _run(tmp_path: Path, free_base, *extra: str, duration: float = 5.0) -> tuple
                                    "--out", str(out), *FR3, *extra), capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
         robot, cloud = summary(out / "robot"), summary(out / "cloud")
-        stalled = scheduling_stall(robot, cloud) or any(machine_stall_ms(out, n) for n in ("robot", "cloud"))
+        stalled = scheduling_stall(robot, cloud) or any(machine_stall_ms(out).values())
         if _loop_kept_up(robot, cloud) or not stalled:
             break
     return summary(out), robot, cloud
