@@ -3,7 +3,7 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 
-.PHONY: run test test-all bench sweep sweep-schemes fig8 install clean
+.PHONY: run test test-all bench sweep sweep-schemes fig8 config-doc install clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -33,12 +33,12 @@ bench: install
 	$(BIN)/tdpa bench fuzz --packets 200000 --duration 30
 	$(BIN)/tdpa bench auth
 
-# The README's FR3 table and figures (about 5 minutes on 2 cores).
+# The FR3 table and figures of docs/EXPERIMENTS.md (about 5 minutes on 2 cores).
 sweep: install
 	$(BIN)/tdpa sweep fr3-circle --rtt-ms 0,20,40,60,80,100,120,140,160,180,200,220,240 \
 		--variants no-tdpa,baseline,modified --seeds 3 --out runs/sweep-fr3
 
-# The energy-vs-wave tables of the README (about 10 minutes on 2 cores).
+# The energy-vs-wave tables of docs/EXPERIMENTS.md (about 10 minutes on 2 cores).
 sweep-schemes: install
 	$(BIN)/tdpa sweep fr3-circle --rtt-ms 0,40,80,120,160,200,240 --presets 100±50ms,200±100ms,sharp-1500±1100ms \
 		--schemes energy,wave --variants baseline,modified --seeds 3 --jobs 2 --out runs/sweep-schemes-fr3
@@ -49,6 +49,10 @@ sweep-schemes: install
 fig8: install
 	$(BIN)/tdpa sim fr3-circle --variant baseline,modified --out runs/fig8
 	$(BIN)/tdpa plot runs/fig8/baseline runs/fig8/modified --out runs/fig8/fig8.png
+
+# docs/CONFIG.md from the config dataclasses (tests/test_config_doc.py fails when it is stale).
+config-doc: install
+	$(BIN)/tdpa config-doc --out docs/CONFIG.md
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .hypothesis *.egg-info

@@ -2,6 +2,8 @@
 
 Every section is a frozen dataclass validated at construction. Unknown keys are rejected with a
 close-match suggestion, bad values with the valid choices. All of it raises :class:`ConfigError`.
+Each key's unit, valid values and meaning sit in its field's metadata (:func:`doc`), which
+``tdpa config-doc`` renders as docs/CONFIG.md.
 
 Layering: file -> variant (``no-tdpa`` | ``baseline`` | ``modified``) -> ``--set KEY=VALUE`` overrides.
 """
@@ -38,6 +40,9 @@ ORDERS: tuple[str, ...] = ("keep", "reorder")
 LOSS_MODELS: tuple[str, ...] = ("random", "gemodel", "state")
 LINK_SCHEDULES: tuple[str, ...] = ("sharp", "sine")
 REFERENCE_KINDS: tuple[str, ...] = ("point", "circle")
+FAULT_KINDS: tuple[str, ...] = ("kill", "freeze", "blackout", "burst", "replay")
+FAULT_NODES: tuple[str, ...] = ("robot", "cloud")
+FAULT_LINKS: tuple[str, ...] = ("up", "down", "both")
 AXES = "xyz"
 
 
@@ -53,17 +58,29 @@ def _positive(value: float, key: str, *, allow_zero: bool = False) -> None:
         raise ConfigError(f"{key} = {value} must be {'>= 0' if allow_zero else '> 0'} and finite")
 
 
+def doc(unit: str, valid: str, meaning: str) -> dict[str, str]:
+    """A key's documentation, as ``field(metadata=...)``: its unit ("—" for none), valid values, meaning."""
+    return {"unit": unit, "valid": valid, "meaning": meaning}
+
+
+def _one_of(choices: tuple[str, ...]) -> str:
+    return ", ".join(f'"{c}"' for c in choices)
+
+
 @dataclass(frozen=True)
 class ScenarioSection:
-    """name; duration_s [s] simulated; ts_s [s] control period; seed for the channel models;
-    evaluation_start_s [s]: the tracking-error window (MSE) runs from here to the end."""
+    """What is run, for how long, at which control period."""
 
-    name: str = "unnamed"
-    description: str = ""
-    duration_s: float = 10.0
-    ts_s: float = 0.001
-    seed: int = 0
-    evaluation_start_s: float = 0.0
+    name: str = field(default="unnamed", metadata=doc(
+        "—", "any string", "The run's name in reports and output folders; a file without one gets the file's stem."))
+    description: str = field(default="", metadata=doc("—", "any string", "One line, listed by `tdpa presets`."))
+    duration_s: float = field(default=10.0, metadata=doc(
+        "s", "> 0, finite", "Simulated time of a lockstep run; `tdpa run` sets it to its --duration."))
+    ts_s: float = field(default=0.001, metadata=doc("s", "> 0, finite", "Control period (1 kHz: 0.001)."))
+    seed: int = field(default=0, metadata=doc(
+        "—", "any integer", "Seed of the channel models; `--seed` overrides it."))
+    evaluation_start_s: float = field(default=0.0, metadata=doc(
+        "s", "[0, duration_s)", "Start of the tracking-error window (MSE), which runs from here to the end."))
 
     def __post_init__(self) -> None:
         _positive(self.duration_s, "duration_s")
@@ -79,26 +96,31 @@ class ScenarioSection:
 
 @dataclass(frozen=True)
 class RobotSection:
-    """model: the robot's MJCF (a bundled name in robot_node/models or a path), which Pinocchio loads;
-    scene: an MJCF that includes the robot plus its environment, which MuJoCo loads (empty = model);
-    site: tool site name; q0 [rad]: initial joints (empty = keyframe ``keyframe`` or zeros);
-    max_joint_speed_rad_s [rad/s]: a run whose joint speed norm |dq_r| exceeds this is declared diverged;
-    rate_limit_nm_s [N·m/s]: torque-rate limit of the commanded torque (0 = none);
-    velocity_limits_rad_s [rad/s]: per joint, counted when exceeded (empty = not checked);
-    safe_damping_nms [N·m·s/rad]: the local joint damping applied before a session and in safe mode
-    (one value broadcasts); safe_after_cycles: cycles without a fresh command before safe mode
-    (libfranka stops after 20)."""
+    """The robot: its models, initial joints, limits and safe mode."""
 
-    model: str = "planar2dof.xml"
-    scene: str = ""
-    site: str = "tool"
-    keyframe: str = "home"
-    q0: tuple[float, ...] = ()
-    max_joint_speed_rad_s: float = 20.0
-    rate_limit_nm_s: float = 0.0
-    velocity_limits_rad_s: tuple[float, ...] = ()
-    safe_damping_nms: tuple[float, ...] = (5.0,)
-    safe_after_cycles: int = 20
+    model: str = field(default="planar2dof.xml", metadata=doc(
+        "—", "a bundled model name or an MJCF path", "The robot's MJCF, which Pinocchio loads: a name in "
+        "robot_node/models or a path (relative to the config file's folder, else to the working directory)."))
+    scene: str = field(default="", metadata=doc(
+        "—", "empty, or as model", "An MJCF that includes the robot plus its environment, which MuJoCo loads; "
+        "empty: the model."))
+    site: str = field(default="tool", metadata=doc("—", "a site of the model", "The tool site's name."))
+    keyframe: str = field(default="home", metadata=doc(
+        "—", "any string", "The keyframe the joints start from when q0 is empty (zeros if the model has none)."))
+    q0: tuple[float, ...] = field(default=(), metadata=doc(
+        "rad", "empty, or one value per joint", "Initial joints; empty: from keyframe."))
+    max_joint_speed_rad_s: float = field(default=20.0, metadata=doc(
+        "rad/s", "> 0, finite", "A run whose joint speed norm |dq_r| exceeds this is declared diverged."))
+    rate_limit_nm_s: float = field(default=0.0, metadata=doc(
+        "N·m/s", ">= 0, finite (0: none)", "Torque-rate limit of the commanded torque."))
+    velocity_limits_rad_s: tuple[float, ...] = field(default=(), metadata=doc(
+        "rad/s", "empty, or one value > 0, finite per joint", "Joint speed limits, counted when exceeded; "
+        "empty: not checked."))
+    safe_damping_nms: tuple[float, ...] = field(default=(5.0,), metadata=doc(
+        "N·m·s/rad", "each > 0, finite; 1 value or one per joint", "The local joint damping applied before a "
+        "session and in safe mode (one value broadcasts)."))
+    safe_after_cycles: int = field(default=20, metadata=doc(
+        "cycles", ">= 1", "Cycles without a fresh command before safe mode (libfranka stops after 20)."))
 
     def __post_init__(self) -> None:
         _positive(self.max_joint_speed_rad_s, "max_joint_speed_rad_s")
@@ -113,22 +135,23 @@ class RobotSection:
 
 @dataclass(frozen=True)
 class ControllerSection:
-    """name: controller by name; axes: task axes of the tool position, e.g. "xyz" or "xz";
-    kp [N/m] and kd [N·s/m] per task axis (one value broadcasts).
-    cartesian_impedance only (6-D task, ``axes`` must be "xyz"): ko [N·m/rad], do [N·m·s/rad] isotropic
-    orientation stiffness and damping; kn [N·m/rad], dn [N·m·s/rad] null-space posture stiffness and
-    damping; tank_init_J, tank_max_J [J]: the energy tank that keeps the posture stiffness passive."""
+    """The cloud's controller and its gains (ko to tank_max_J: cartesian_impedance only, a 6-D task)."""
 
-    name: str = "cartesian_pd"
-    axes: str = "xyz"
-    kp: tuple[float, ...] = (500.0,)
-    kd: tuple[float, ...] = (40.0,)
-    ko: float = 50.0
-    do: float = 5.0
-    kn: float = 10.0
-    dn: float = 2.0
-    tank_init_J: float = 0.5
-    tank_max_J: float = 1.0
+    name: str = field(default="cartesian_pd", metadata=doc("—", _one_of(CONTROLLERS), "The controller, by name."))
+    axes: str = field(default="xyz", metadata=doc(
+        "—", 'distinct letters of "xyz"; "xyz" for cartesian_impedance',
+        'Task axes of the tool position, e.g. "xyz" or "xz".'))
+    kp: tuple[float, ...] = field(default=(500.0,), metadata=doc(
+        "N/m", "each > 0, finite; 1 value or one per axis", "Stiffness per task axis (one value broadcasts)."))
+    kd: tuple[float, ...] = field(default=(40.0,), metadata=doc(
+        "N·s/m", "each > 0, finite; 1 value or one per axis", "Damping per task axis (one value broadcasts)."))
+    ko: float = field(default=50.0, metadata=doc("N·m/rad", ">= 0, finite", "Isotropic orientation stiffness."))
+    do: float = field(default=5.0, metadata=doc("N·m·s/rad", ">= 0, finite", "Isotropic orientation damping."))
+    kn: float = field(default=10.0, metadata=doc("N·m/rad", ">= 0, finite", "Null-space posture stiffness."))
+    dn: float = field(default=2.0, metadata=doc("N·m·s/rad", ">= 0, finite", "Null-space posture damping."))
+    tank_init_J: float = field(default=0.5, metadata=doc(
+        "J", ">= 0, finite; <= tank_max_J", "Initial energy of the tank that keeps the posture stiffness passive."))
+    tank_max_J: float = field(default=1.0, metadata=doc("J", ">= 0, finite", "Capacity of that energy tank."))
 
     def __post_init__(self) -> None:
         _choice(self.name, CONTROLLERS, "name")
@@ -154,16 +177,19 @@ class ControllerSection:
 
 @dataclass(frozen=True)
 class ReferenceSection:
-    """kind "point": regulation to ``point`` [m], shape (3,).
-    kind "circle": in the horizontal plane through ``center`` [m], shape (3,), radius_m [m], period_s [s],
-    counter-clockwise from center + (radius, 0, 0), commanded depth_m [m] below the plane (into a table)."""
+    """The tool's reference: a point to regulate to, or a circle (center to depth_m: kind "circle" only)."""
 
-    kind: str = "point"
-    point: tuple[float, ...] = (0.5, 0.0, 0.5)
-    center: tuple[float, ...] = (0.5, 0.0, 0.21)
-    radius_m: float = 0.1
-    period_s: float = 5.0
-    depth_m: float = 0.0
+    kind: str = field(default="point", metadata=doc(
+        "—", _one_of(REFERENCE_KINDS), '"point": regulation to point; "circle": a circle in the horizontal plane '
+        "through center."))
+    point: tuple[float, ...] = field(default=(0.5, 0.0, 0.5), metadata=doc("m", "3 values", "The point (x, y, z)."))
+    center: tuple[float, ...] = field(default=(0.5, 0.0, 0.21), metadata=doc(
+        "m", "3 values", "The circle's center (x, y, z)."))
+    radius_m: float = field(default=0.1, metadata=doc(
+        "m", ">= 0, finite", "The circle's radius; it runs counter-clockwise from center + (radius, 0, 0)."))
+    period_s: float = field(default=5.0, metadata=doc("s", "> 0, finite", "Time of one lap."))
+    depth_m: float = field(default=0.0, metadata=doc(
+        "m", "any number", "The commanded depth below the circle's plane (into a table)."))
 
     def __post_init__(self) -> None:
         _choice(self.kind, REFERENCE_KINDS, "kind")
@@ -176,33 +202,33 @@ class ReferenceSection:
 
 @dataclass(frozen=True)
 class TdpaSection:
-    """Channel passivation.
+    """Channel passivation: the scheme, its PO/PC and the paper's modifications."""
 
-    scheme: by name: "energy" (the first paper's TDPA) or "wave" (wave variables with the wave-domain
-    PO/PC of the second paper, common/wave_port.py). enabled: PO/PC active (false: observe only).
-    drift_compensation (eq. 20) with method "velocity" (eq. 21) or "position" (q_c - q_rd); in the wave
-    scheme, the position channel: the transmitted q_r corrects the incoming wave before the observer;
-    k_pos [1/s]: drift gain, a scalar, a diagonal (n,) or a full (n, n) matrix; I - ts*K_pos must be Schur.
-    shortage: passivity-shortage augmentation (eq. 24) with share eta in [0, 1] (energy scheme only).
-    epsilon: gate on |v|^2 or |f|^2 below which the PC does not divide.
-    robot_w_max_J [J]: the most energy the robot's port may hold for release (its W1; energy scheme);
-    a surplus is cut (common/passivity_port.py), so no burst of late packets releases more at once;
-    inf: no bound.
-    wave_b [N·m·s/rad]: the wave impedance b, a scalar or one per joint (wave scheme).
-    delay_rate_bound: Remark 1's d̄ in [0, 1): a static gain sqrt(1 - d̄) on incoming waves (wave scheme).
-    """
-
-    scheme: str = "energy"
-    enabled: bool = True
-    drift_compensation: bool = True
-    drift: str = "velocity"
-    k_pos: tuple[Any, ...] = (5.0,)
-    shortage: bool = True
-    eta: float = 0.6
-    epsilon: float = 1e-14
-    robot_w_max_J: float = 1.0
-    wave_b: tuple[float, ...] = (5.0,)
-    delay_rate_bound: float = 0.0
+    scheme: str = field(default="energy", metadata=doc(
+        "—", _one_of(SCHEMES), '"energy": the first paper\'s TDPA; "wave": wave variables with the wave-domain '
+        "PO/PC of the second paper (common/wave_port.py)."))
+    enabled: bool = field(default=True, metadata=doc("—", "true, false", "PO/PC active; false: observe only."))
+    drift_compensation: bool = field(default=True, metadata=doc(
+        "—", "true, false", "Drift compensation (eq. 20) by the method drift; in the wave scheme, the position "
+        "channel: the transmitted q_r corrects the incoming wave before the observer."))
+    drift: str = field(default="velocity", metadata=doc(
+        "—", _one_of(DRIFT_METHODS), '"velocity" (eq. 21) or "position" (q_c - q_rd).'))
+    k_pos: tuple[Any, ...] = field(default=(5.0,), metadata=doc(
+        "1/s", "a number, a list (diagonal) or a square list of lists, 1 or n per side; with drift_compensation "
+        "I - ts*K_pos must be Schur (diagonal: 0 < k < 2/ts)", "The drift gain K_pos."))
+    shortage: bool = field(default=True, metadata=doc(
+        "—", "true, false", "Passivity-shortage augmentation (eq. 24; energy scheme only)."))
+    eta: float = field(default=0.6, metadata=doc(
+        "—", "[0, 1]", "The shortage share (eq. 25); 0 disables the augmentation."))
+    epsilon: float = field(default=1e-14, metadata=doc(
+        "—", ">= 0, finite", "Gate on |v|^2 or |f|^2 below which the PC does not divide."))
+    robot_w_max_J: float = field(default=1.0, metadata=doc(
+        "J", "> 0 (inf: no bound)", "The most energy the robot's port may hold for release (its W1; energy "
+        "scheme); a surplus is cut, so no burst of late packets releases more at once."))
+    wave_b: tuple[float, ...] = field(default=(5.0,), metadata=doc(
+        "N·m·s/rad", "one or more values > 0; 1 value or one per joint", "The wave impedance b (wave scheme)."))
+    delay_rate_bound: float = field(default=0.0, metadata=doc(
+        "—", "[0, 1)", "Remark 1's d̄: a static gain sqrt(1 - d̄) on incoming waves (wave scheme)."))
 
     def __post_init__(self) -> None:
         _choice(self.scheme, SCHEMES, "scheme")
@@ -251,44 +277,55 @@ class TdpaSection:
 
 @dataclass(frozen=True)
 class LinkSection:
-    """One direction of the emulated network: delay_ms [ms], jitter_ms [ms] with a distribution
-    ("uniform": ±jitter; the others: sigma = jitter, see netem/delay.py), loss_pct [%] random loss;
-    order "keep": packets leave in order (netem with a pfifo child, the default), "reorder": jitter
-    may reorder them (netem's own tfifo).
-    The rest of netem's settings, with the meanings of netem/spec.py: delay_corr_pct;
-    loss_model "random" (loss_pct, loss_corr_pct), "gemodel" or "state" with loss_args [%];
-    duplicate_pct/duplicate_corr_pct, reorder_pct/reorder_corr_pct/reorder_gap, corrupt_pct/
-    corrupt_corr_pct; rate_bps [bit/s] (0 = unlimited) with overhead_bytes; schedule "" | "sharp" |
-    "sine" with schedule_mean_ms, schedule_amplitude_ms, schedule_period_s.
-    spec: the same in tc-netem words; when given, it replaces every field above.
-    trace_csv: a ``time_s, delay_ms[, lost]`` trace replayed as the base delay (a path relative to the
-    config file), wrapping around when trace_repeat is true."""
+    """One direction of the emulated network, with the meanings of tc-netem (netem/spec.py)."""
 
-    delay_ms: float = 0.0
-    jitter_ms: float = 0.0
-    distribution: str = "uniform"
-    loss_pct: float = 0.0
-    order: str = "keep"
-    delay_corr_pct: float = 0.0
-    loss_model: str = "random"
-    loss_corr_pct: float = 0.0
-    loss_args: tuple[float, ...] = ()
-    duplicate_pct: float = 0.0
-    duplicate_corr_pct: float = 0.0
-    reorder_pct: float = 0.0
-    reorder_corr_pct: float = 0.0
-    reorder_gap: int = 0
-    corrupt_pct: float = 0.0
-    corrupt_corr_pct: float = 0.0
-    rate_bps: float = 0.0
-    overhead_bytes: int = 0
-    schedule: str = ""
-    schedule_mean_ms: float = 0.0
-    schedule_amplitude_ms: float = 0.0
-    schedule_period_s: float = 1.0
-    spec: str = ""
-    trace_csv: str = ""
-    trace_repeat: bool = False
+    delay_ms: float = field(default=0.0, metadata=doc("ms", ">= 0, finite", "Base one-way delay."))
+    jitter_ms: float = field(default=0.0, metadata=doc("ms", ">= 0, finite", "Delay jitter, drawn from distribution."))
+    distribution: str = field(default="uniform", metadata=doc(
+        "—", _one_of(DISTRIBUTIONS), '"uniform": delay ± jitter; the others: standard deviation jitter '
+        "(netem/delay.py)."))
+    loss_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", 'Random loss (loss_model "random").'))
+    order: str = field(default="keep", metadata=doc(
+        "—", _one_of(ORDERS), '"keep": packets leave in order (netem with a pfifo child); "reorder": jitter may '
+        "reorder them (netem's own tfifo)."))
+    delay_corr_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Correlation of successive delays."))
+    loss_model: str = field(default="random", metadata=doc(
+        "—", _one_of(LOSS_MODELS), '"random": loss_pct with loss_corr_pct; "gemodel" (Gilbert-Elliott) and '
+        '"state" (4-state Markov) take loss_args.'))
+    loss_corr_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Correlation of random loss."))
+    loss_args: tuple[float, ...] = field(default=(), metadata=doc(
+        "%", 'each in [0, 100]; needed unless loss_model is "random"', "The loss model's parameters, as netem's "
+        "`loss gemodel p [r [1-h [1-k]]]` or `loss state p13 [p31 [p32 [p23 [p14]]]]`."))
+    duplicate_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Packets sent twice."))
+    duplicate_corr_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Correlation of duplication."))
+    reorder_pct: float = field(default=0.0, metadata=doc(
+        "%", "[0, 100]", "Packets sent at once, ahead of the delayed queue."))
+    reorder_corr_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Correlation of reordering."))
+    reorder_gap: int = field(default=0, metadata=doc(
+        "packets", ">= 0", "At most every reorder_gap-th packet is sent at once (0: no gap)."))
+    corrupt_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Packets with one bit flipped."))
+    corrupt_corr_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Correlation of corruption."))
+    rate_bps: float = field(default=0.0, metadata=doc(
+        "bit/s", ">= 0, finite (0: unlimited)", "Rate at which packets are serialised."))
+    overhead_bytes: int = field(default=0, metadata=doc(
+        "bytes", ">= 0", "Per-packet overhead counted by the rate."))
+    schedule: str = field(default="", metadata=doc(
+        "—", _one_of(("",) + LINK_SCHEDULES), 'A time-varying base delay: "sine" (mean ± amplitude over '
+        'schedule_period_s) or "sharp" (the second paper\'s sharply varying delay, a seeded walk); "": none.'))
+    schedule_mean_ms: float = field(default=0.0, metadata=doc(
+        "ms", ">= schedule_amplitude_ms (with a schedule)", "The schedule's mean delay."))
+    schedule_amplitude_ms: float = field(default=0.0, metadata=doc(
+        "ms", "[0, schedule_mean_ms] (with a schedule)", "The schedule's variation about its mean."))
+    schedule_period_s: float = field(default=1.0, metadata=doc(
+        "s", '> 0 for "sine" (checked when the link is built)', "The sine schedule's period."))
+    spec: str = field(default="", metadata=doc(
+        "—", "empty, or tc-netem words", 'The same in tc-netem words, e.g. "delay 40ms 2ms loss 3%"; when given, '
+        "it replaces every key above."))
+    trace_csv: str = field(default="", metadata=doc(
+        "—", "empty, or a CSV file", "A `time_s, delay_ms[, lost]` trace replayed as the base delay (a path "
+        "relative to the config file)."))
+    trace_repeat: bool = field(default=False, metadata=doc(
+        "—", "true, false", "Wrap the trace around at its end."))
 
     def __post_init__(self) -> None:
         _positive(self.delay_ms, "delay_ms", allow_zero=True)
@@ -324,6 +361,59 @@ class NetemSection:
 
 
 @dataclass(frozen=True)
+class FaultSection:
+    """One fault of the lockstep simulation (``[[faults]]``; tdpa/faults.py), from at_s [s] of virtual time:
+
+    * kill: ``node`` dies (its process ends, its socket closes); restart_after_ms [ms] >= 0 starts it
+      again after that long as a new process, with a new session id; < 0: never. A killed robot's arm
+      is held by its brakes (the plant stands still) until the new robot process takes over.
+    * freeze: ``node`` takes no step for duration_ms [ms]; what arrives for it queues in its socket and
+      is read at once when it resumes. A frozen robot's motors hold the last torque.
+    * blackout: ``link`` ("up": robot -> cloud, "down", "both") carries nothing for duration_ms [ms]
+      (inf: to the end): what it would send or deliver meanwhile is lost.
+    * burst: ``link`` holds what it would deliver for duration_ms [ms], then delivers all of it at once.
+    * replay: at at_s, copies of what ``link`` delivered in the last duration_ms [ms] arrive again.
+    """
+
+    kind: str = field(default="", metadata=doc("—", _one_of(FAULT_KINDS), "What the fault does (above); required."))
+    at_s: float = field(default=0.0, metadata=doc("s", ">= 0, finite", "The virtual time it starts at."))
+    node: str = field(default="", metadata=doc(
+        "—", f'{_one_of(FAULT_NODES)} for kill and freeze; "" for the others', "The node it hits."))
+    link: str = field(default="", metadata=doc(
+        "—", f'{_one_of(FAULT_LINKS)} for the others; "" for kill and freeze',
+        '"up": robot -> cloud, "down": cloud -> robot, or "both".'))
+    duration_ms: float = field(default=0.0, metadata=doc(
+        "ms", "kill: 0; the others: > 0 and finite (blackout: inf = to the end)",
+        "How long a freeze, blackout or burst lasts; for replay, how far back it copies."))
+    restart_after_ms: float = field(default=-1.0, metadata=doc(
+        "ms", "kill: finite (< 0: never); the others: -1", "Kill only: the node starts again this long after, "
+        "as a new process with a new session id."))
+
+    def __post_init__(self) -> None:
+        _choice(self.kind, FAULT_KINDS, "kind")
+        _positive(self.at_s, "at_s", allow_zero=True)
+        if self.kind in ("kill", "freeze"):
+            _choice(self.node, FAULT_NODES, "node")
+            if self.link:
+                raise ConfigError(f"link = '{self.link}': a {self.kind} fault names a node, not a link")
+        else:
+            _choice(self.link, FAULT_LINKS, "link")
+            if self.node:
+                raise ConfigError(f"node = '{self.node}': a {self.kind} fault names a link, not a node")
+        if self.kind == "kill":
+            if self.duration_ms:
+                raise ConfigError("duration_ms: a kill fault lasts until restart_after_ms (< 0: never)")
+            if not np.isfinite(self.restart_after_ms):
+                raise ConfigError(f"restart_after_ms = {self.restart_after_ms} must be finite (< 0: never)")
+        else:
+            if self.restart_after_ms != -1.0:
+                raise ConfigError(f"restart_after_ms: only a kill fault restarts a node, not a {self.kind}")
+            if not self.duration_ms > 0 or (self.kind != "blackout" and not np.isfinite(self.duration_ms)):
+                raise ConfigError(f"duration_ms = {self.duration_ms} must be > 0 and finite"
+                                  + (" (inf: to the end)" if self.kind == "blackout" else ""))
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole scenario. ``source`` is the file it came from (None for built ones)."""
 
@@ -333,7 +423,9 @@ class Scenario:
     reference: ReferenceSection = field(default_factory=ReferenceSection)
     tdpa: TdpaSection = field(default_factory=TdpaSection)
     netem: NetemSection = field(default_factory=NetemSection)
-    variant: str = "modified"
+    faults: tuple[FaultSection, ...] = ()
+    variant: str = field(default="modified", metadata=doc(
+        "—", _one_of(VARIANTS), "The [tdpa] switches the run uses, set over the file's and under --set."))
     source: str | None = None
 
     def __post_init__(self) -> None:

@@ -1,0 +1,153 @@
+"""docs/CONFIG.md, rendered from the scenario dataclasses' field metadata (:func:`common.config.doc`).
+
+``tdpa config-doc`` prints it, ``--out FILE`` writes it, ``--check FILE`` says whether FILE is stale.
+The output depends on the code only: no dates, no paths of this machine.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import json
+import typing
+from pathlib import Path
+from typing import Any
+
+from common.config import VARIANT_SETTINGS, VARIANTS, Scenario
+
+COMMAND = "tdpa config-doc --out docs/CONFIG.md"
+COLUMNS = ("key", "type", "unit", "default", "valid", "meaning")
+_TYPE_NAMES = {str: "string", float: "float", int: "integer", bool: "boolean", Any: "(float or array)"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Table:
+    """Keys of one class, written at one or more TOML paths (``("netem.up", "netem.down")``; ``("",)``: top level)."""
+
+    paths: tuple[str, ...]
+    array: bool  # an array of tables, [[path]]
+    cls: type
+    keys: tuple[dataclasses.Field, ...]
+    intro: tuple[str, ...]  # docstrings, the outer container's first
+
+
+def _sub_table(tp: Any) -> tuple[type | None, bool]:
+    """The dataclass a field's type holds as a table (and whether as an array of them), else None."""
+    if dataclasses.is_dataclass(tp):
+        return tp, False
+    args = typing.get_args(tp)
+    if typing.get_origin(tp) is tuple and args and dataclasses.is_dataclass(args[0]):
+        return args[0], True
+    return None, False
+
+
+def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = False,
+           intro: tuple[str, ...] = ()) -> list[Table]:
+    """Every table of the scenario file in field order; sibling tables of one class (netem.up, netem.down)
+    share one Table, and a container without keys of its own (NetemSection) hands its docstring down."""
+    hints = typing.get_type_hints(cls)
+    keys: list[dataclasses.Field] = []
+    groups: dict[tuple[type, bool], list[str]] = {}
+    for f in dataclasses.fields(cls):
+        if f.name == "source":  # where the scenario came from, not a key (build() leaves it out too)
+            continue
+        sub, sub_array = _sub_table(hints[f.name])
+        if sub is None:
+            keys.append(f)
+        else:
+            groups.setdefault((sub, sub_array), []).append(f.name)
+    intro = intro + ((inspect.cleandoc(cls.__doc__),) if paths != ("",) else ())
+    out = [Table(paths, array, cls, tuple(keys), intro)] if keys else []
+    for (sub, sub_array), names in groups.items():
+        sub_paths = tuple(f"{p}.{n}" if p else n for n in names for p in paths)
+        out += tables(sub, sub_paths, sub_array, () if keys else intro)
+    return out
+
+
+def _toml(value: Any) -> str:
+    """A default as a TOML value."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)  # floats: 0.001, 1e-14, inf, nan are TOML too
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def _type_name(tp: Any) -> str:
+    if typing.get_origin(tp) is tuple:
+        return f"array of {_type_name(typing.get_args(tp)[0])}"
+    return _TYPE_NAMES[tp]
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")
+
+
+def _row(cells: list[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _key_rows(table: Table) -> list[str]:
+    hints = typing.get_type_hints(table.cls)
+    variant_keys = {k for s in VARIANT_SETTINGS.values() for k in s} if table.paths == ("tdpa",) else set()
+    rows = [_row(list(COLUMNS)), _row(["---"] * len(COLUMNS))]
+    for f in table.keys:
+        meaning = f.metadata["meaning"] + (" Set by `variant`." if f.name in variant_keys else "")
+        rows.append(_row([f"`{f.name}`", _type_name(hints[f.name]), f.metadata["unit"],
+                          _cell(f"`{_toml(f.default)}`"), _cell(f.metadata["valid"]), _cell(meaning)]))
+    return rows
+
+
+def _variant_rows() -> list[str]:
+    switches = list(VARIANT_SETTINGS[VARIANTS[0]])
+    rows = [_row(["variant", *(f"tdpa.{k}" for k in switches)]), _row(["---"] * (len(switches) + 1))]
+    rows += [_row([f"`{_toml(v)}`", *(_toml(VARIANT_SETTINGS[v][k]) for k in switches)]) for v in VARIANTS]
+    return rows
+
+
+def _heading(table: Table) -> str:
+    if table.paths == ("",):
+        return "Top-level keys"
+    return " / ".join(f"`[[{p}]]`" if table.array else f"`[{p}]`" for p in table.paths)
+
+
+def render() -> str:
+    """The markdown of docs/CONFIG.md."""
+    lines = [
+        "# Scenario configuration",
+        "",
+        f"<!-- Generated from common/config.py by `{COMMAND}` (`make config-doc`); do not edit by hand. -->",
+        "",
+        "A scenario is a TOML file or a bundled preset (`tdpa presets`). Its settings are layered: the file, "
+        "then the `variant`'s `[tdpa]` switches, then `--set KEY=VALUE` overrides (e.g. "
+        "`--set netem.up.delay_ms=20`). Unknown keys are rejected with a close match, bad values with the valid "
+        "choices. An array key also takes a single value (an array of one); a float key takes an integer.",
+    ]
+    for table in tables():
+        lines += ["", f"## {_heading(table)}", ""]
+        for text in table.intro:
+            lines += [text, ""]
+        if table.paths == ("",):
+            lines += ["Written before the first table.", ""]
+        lines += _key_rows(table)
+        if table.paths == ("",):
+            lines += ["", "What each variant sets:", "", *_variant_rows()]
+    return "\n".join(lines) + "\n"
+
+
+def stale(path: Path) -> str | None:
+    """None when ``path`` holds what :func:`render` gives, else a one-line reason with the command to run."""
+    fix = f"regenerate it: tdpa config-doc --out {path}"
+    if not path.exists():
+        return f"{path} does not exist; {fix}"
+    have, want = path.read_text(encoding="utf-8", errors="replace"), render()
+    if have == want:
+        return None
+    have_lines, want_lines = have.splitlines(keepends=True), want.splitlines(keepends=True)
+    line = next((i for i, (a, b) in enumerate(zip(have_lines, want_lines), 1) if a != b),
+                min(len(have_lines), len(want_lines)) + 1)
+    return f"{path} is stale (line {line} differs from the config dataclasses); {fix}"
