@@ -1,6 +1,6 @@
 """The cloud core, sans-IO: received state bytes in, command bytes out.
 
-Per step (DESIGN.md §2, cloud side): hold-last state, running-max peer energy, drift correction
+Per step (docs/ARCHITECTURE.md, "The cloud side, step by step"): hold-last state, running-max peer energy, drift correction
 ``v = dq_rd - K_pos Δq``, admittance PC ``dq_c = v + beta*tau_c,k-1`` (the previous torque, no
 algebraic loop), ``q_c += ts*dq_c``, the controller, the shortage credit for the next step, one
 command packet. The session starts at the first state packet, with ``q_c = q_r``.
@@ -165,6 +165,12 @@ class CloudCore:
                                                       self.port.e_in, v)), seq=self.seq, peer=self.robot_session)
         self.seq += 1
         return out
+
+    def link_summary(self) -> dict:
+        """``robot_link`` figures of a summary: robot losses, new robot sessions, idle at the end, events."""
+        return {"lost": sum(e["event"] == "robot lost" for e in self.events),
+                "new_sessions": sum(e["event"] == "new session" for e in self.events),
+                "idle_at_end": self.idle, "events": self.events}
 
     def _new_session(self, now_ns: int, q_r: np.ndarray) -> None:
         """A state of a robot session we were not in: start over from the robot's configuration."""

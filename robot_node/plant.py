@@ -88,6 +88,13 @@ class MujocoPlant:
         self._last_tau = np.zeros(self.n)  # the rate limiter starts from rest
         self._g_step = self.gravity().copy()
 
+    def brake(self) -> None:
+        """The arm held by its brakes, as when the robot's control process dies: at rest where it is,
+        the rate limiter's memory cleared (a new process starts from zero torque)."""
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self._last_tau = np.zeros(self.n)
+
     def sense(self) -> None:
         """Compute position- and velocity-dependent quantities at the current state (mj_step1),
         and g(q) for this step's compensation and bounds."""

@@ -2,6 +2,11 @@
 
 The channels carry the *encoded bytes* through the netem models, so every simulation exercises the
 codec and the receive path exactly as the UDP runtime will. Deterministic for a given seed.
+
+A scenario's ``[[faults]]`` (tdpa/faults.py) kill, restart and freeze the nodes and black out, hold
+or replay the links on the same virtual time: a restarted node is a new core with a new session id,
+so the session and safety rules run here as they do between processes. Without faults the loop is
+the plain one, step for step.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ import math
 import time
 from typing import Any, Callable
 
+import numpy as np
 
 from cloud_node.core import CloudCore
 from common.config import Scenario
@@ -24,6 +30,7 @@ from netem.link import LinkModel
 from netem.spec import build_link
 from robot_node.core import RobotCore
 from robot_node.plant import MujocoPlant
+from tdpa.faults import DEAD, RUNNING, FaultPlan
 
 
 @dataclass
@@ -32,6 +39,8 @@ class SimResult:
     log: RunLog
     out_dir: Path | None = None
     files: list[Path] = field(default_factory=list)
+    robots: list[RobotCore] = field(default_factory=list)  # every robot process of the run, in order
+    clouds: list[CloudCore] = field(default_factory=list)
 
 
 def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel | None = None,
@@ -43,22 +52,39 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     seeded from ``scenario.seed``. on_step(k, robot, cloud) is called after every step (tests).
     record=False skips the run log (benchmarks of the bare loop: robot, cloud, channel, codec); the
     summary's tracking and energy figures are then absent.
-    Writes ``log.npz`` and ``summary.json`` to ``out_dir`` when given.
+    Writes ``log.npz`` and ``summary.json`` to ``out_dir`` when given. With faults, the summary's
+    ``faults`` lists them with their steps and every node process with its session and events; the
+    log's port energies are those of the session the robot process is in (:func:`_session_ports`).
     """
     sc = scenario.scenario
     ts, seed = sc.ts_s, sc.seed
     plant = MujocoPlant.from_scenario(scenario)
     if abs(plant.ts - ts) > 1e-12:
         raise ConfigError(f"scenario.ts_s = {ts} differs from the model's timestep {plant.ts}")
-    # authenticated as in the real runtime, with a key made from the seed and fixed session ids (deterministic)
+    # authenticated as in the real runtime, with a key made from the seed and fixed session ids (deterministic);
+    # a restarted node gets the next id of its parity (robots odd, clouds even)
     security = lockstep_security(seed)
-    robot = RobotCore.from_scenario(scenario, plant.damping, security, session=1)
-    cloud = CloudCore.from_scenario(scenario, security, session=2)
+
+    def new_robot() -> RobotCore:
+        return RobotCore.from_scenario(scenario, plant.damping, security, session=2 * len(robots) + 1)
+
+    def new_cloud() -> CloudCore:
+        return CloudCore.from_scenario(scenario, security, session=2 * len(clouds) + 2)
+
+    robots: list[RobotCore] = []
+    clouds: list[CloudCore] = []
+    robot = new_robot()
+    robots.append(robot)
+    cloud = new_cloud()
+    clouds.append(cloud)
     if cloud.n != plant.n:
         raise ConfigError(f"MuJoCo sees {plant.n} joints, Pinocchio {cloud.n}")
     base = str(Path(scenario.source).parent) if scenario.source else None
     up_ch = VirtualChannel(up or build_link(scenario.netem.up, f"{seed}/up", base))
     down_ch = VirtualChannel(down or build_link(scenario.netem.down, f"{seed}/down", base))
+    plan = FaultPlan(scenario.faults, ts, up_ch, down_ch) if scenario.faults else None
+    up_link, down_link = (plan.up, plan.down) if plan else (up_ch, down_ch)
+    r_state = c_state = RUNNING
     steps = sc.steps
     log = RunLog(steps, plant.n)
     a = log.arrays
@@ -71,28 +97,49 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     ts_ns = int(round(ts * 1e9))
     diverged_reason = ""
     x_ref0 = cloud.reference.at(0.0)[0]
+    tau = np.zeros(plant.n)  # the torque the motors hold [N·m]
     wall0 = time.perf_counter()
     k = 0
     for k in range(steps):
         now = k * ts_ns
-        plant.sense()
+        if plan is not None:
+            if plan.robot.killed_at(k):
+                plant.brake()
+                tau = np.zeros(plant.n)
+            if plan.robot.restarts_at(k):
+                robot = new_robot()
+                robots.append(robot)
+            if plan.cloud.restarts_at(k):
+                cloud = new_cloud()
+                clouds.append(cloud)
+            r_state, c_state = plan.robot.state(k), plan.cloud.state(k)
+        if r_state != DEAD:  # a dead robot's arm stands still in its brakes
+            plant.sense()
         q, dq = plant.q, plant.dq
         speed = math.sqrt(dq.dot(dq))
         if not (speed <= speed_limit and math.isfinite(q.dot(q))):
             diverged_reason = f"joint speed |dq_r| = {speed:.3g} rad/s > {speed_limit:g}" if speed > speed_limit \
                 else "non-finite robot state"
             break
-        rs = robot.step(now_ns=now, inbox=down_ch.receive(now), q=q, dq=dq, tau_bounds=plant.torque_bounds())
-        for data in rs.outbox:
-            up_ch.send(now, data)
-        cs = cloud.step(now_ns=now, inbox=up_ch.receive(now))
-        for data in cs.outbox:
-            down_ch.send(now, data)
+        if r_state == RUNNING:
+            rs = robot.step(now_ns=now, inbox=down_link.receive(now), q=q, dq=dq, tau_bounds=plant.torque_bounds())
+            for data in rs.outbox:
+                up_link.send(now, data)
+            tau = rs.tau
+        elif r_state == DEAD:
+            down_link.receive(now)  # at a closed port: lost
+        if c_state == RUNNING:
+            cs = cloud.step(now_ns=now, inbox=up_link.receive(now))
+            for data in cs.outbox:
+                down_link.send(now, data)
+        elif c_state == DEAD:
+            up_link.receive(now)
+        if record:
+            log_x_r[k] = plant.tool  # at q_r,k: sense() ran the kinematics
+        if r_state != DEAD:
+            plant.apply(tau)  # a frozen robot's motors hold its last torque
         if not record:
-            plant.apply(rs.tau)
             continue
-        log_x_r[k] = plant.tool  # at q_r,k: sense() ran the kinematics
-        plant.apply(rs.tau)
 
         log_q_r[k] = q
         log_dq_r[k] = dq
@@ -101,12 +148,14 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         log_q_rd[k] = cloud.q_rd
         log_tau_c[k] = cloud.tau_c
         log_tau_d[k] = robot.tau_d
-        log_tau_r[k] = rs.tau
+        log_tau_r[k] = tau
         if cloud.started:
             log_x_ref[k] = cloud.x_ref
             log_x_c[k] = cloud.controller.x
         else:
             log_x_ref[k] = x_ref0
+        if plan is not None:
+            rp, cp = _session_ports(robot, cloud, robots, clouds)
         d = cloud.q_c - cloud.q_rd
         scalars[k] = (k * ts, k * ts, rp.coef, cp.coef,  # order of common.runlog.SCALARS
                       rp.e_in, rp.e_out, rp.e_diss, rp.shortage, rp.w,
@@ -145,11 +194,16 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         "w1_cut_J": rp.e_cut,
         **plant.limit_figures(),
         "passivity_tol_J": PASSIVITY_TOL_J,
-        "packets": _packets(up_ch, down_ch, robot, cloud),
+        "robot_link": cloud.link_summary(),
+        "packets": _packets(up_ch, down_ch, robots, clouds),
         "config": {"tdpa": asdict(scenario.tdpa), "reference": asdict(scenario.reference),
                    "netem": asdict(scenario.netem)},
     }
-    result = SimResult(summary, log)
+    if plan is not None:
+        summary["faults"] = {"applied": plan.applied(), "up": plan.up.figures(), "down": plan.down.figures(),
+                             "robot_processes": [_process(r, r.safe_mode_summary()) for r in robots],
+                             "cloud_processes": [_process(c, c.link_summary()) for c in clouds]}
+    result = SimResult(summary, log, robots=robots, clouds=clouds)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         result.out_dir = out_dir
@@ -157,10 +211,31 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     return result
 
 
-def _packets(up: VirtualChannel, down: VirtualChannel, robot: RobotCore, cloud: CloudCore) -> dict[str, Any]:
+def _session_ports(robot: RobotCore, cloud: CloudCore, robots: list[RobotCore], clouds: list[CloudCore]):
+    """The two ports of the channel's session [robot's, cloud's]: that of the robot process (or, while
+    it has none yet, the cloud's). After a restart the survivor keeps its old session, with the dead
+    peer's energies frozen, until the new peer's first packet starts a new one; the passivity check
+    holds per session."""
+    if robot.cloud_session:
+        return robot.port, next(c for c in clouds if c.envelope.session == robot.cloud_session).port
+    if cloud.robot_session:
+        return next(r for r in robots if r.envelope.session == cloud.robot_session).port, cloud.port
+    return robot.port, cloud.port
+
+
+def _process(core: RobotCore | CloudCore, events: dict[str, Any]) -> dict[str, Any]:
+    """One process of a node, for a run with faults: its session id, its cycles and its events."""
+    return {"session": f"{core.envelope.session:016x}", "cycles": core.cycle, **events}
+
+
+def _packets(up: VirtualChannel, down: VirtualChannel, robots: list[RobotCore],
+             clouds: list[CloudCore]) -> dict[str, Any]:
+    """The channels' counters and what the receivers dropped, summed over every process of a node."""
     per = {}
-    for name, ch, rx in (("up", up, cloud.rx.counters), ("down", down, robot.rx.counters)):
+    for name, ch, cores in (("up", up, clouds), ("down", down, robots)):
+        dropped = [core.rx.counters.dropped() for core in cores]
         per[name] = {"sent": ch.counters.sent, "delivered": ch.counters.delivered, "lost": ch.counters.lost,
-                     "duplicated": ch.counters.duplicated, "in_flight": ch.in_flight, **rx.dropped()}
+                     "duplicated": ch.counters.duplicated, "in_flight": ch.in_flight,
+                     **{reason: sum(d[reason] for d in dropped) for reason in dropped[0]}}
     total = {key: per["up"][key] + per["down"][key] for key in per["up"]}
     return {**total, **per}

@@ -16,6 +16,19 @@ def one_line(s: dict[str, Any]) -> str:
             f"{s['sim_time_s']:.1f} s simulated in {s['wall_s']:.2f} s ({s['realtime_factor']:.0f}x real time)")
 
 
+def faults_line(s: dict[str, Any]) -> str:
+    """What a run's ``[[faults]]`` did to the sessions ("" without faults): the processes each node
+    had, the robot's safe-mode entries and the cloud's robot losses."""
+    f = s.get("faults")
+    if not f:
+        return ""
+    sm, link = s["safe_mode"], s["robot_link"]
+    return (f"  faults: {len(f['applied'])} applied; robot processes {len(f['robot_processes'])}, cloud processes "
+            f"{len(f['cloud_processes'])}; robot safe mode entered {sm['entered']}, exited {sm['exited']}"
+            f"{' (safe at the end)' if sm['in_safe_mode_at_end'] else ''}; cloud lost the robot {link['lost']} "
+            f"time(s){' (idle at the end)' if link['idle_at_end'] else ''}")
+
+
 _ROWS = [
     ("stable", "stable", lambda v: "yes" if v else "NO"),
     ("passivity_ok", "passivity ok", lambda v: "yes" if v else "NO"),
