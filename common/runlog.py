@@ -71,6 +71,7 @@ class RunLog:
 
 
 PART_FORMAT = "tdpa-runlog-1"
+FLUSH_EVERY_ROWS = 100  # rows per chunk of log.part: what a kill -9 may lose at most
 
 
 class LogStream:
@@ -80,7 +81,7 @@ class LogStream:
     in the kernel's page cache once it returns, which is what survives a killed process.
     """
 
-    def __init__(self, log: RunLog, path: Path, *, flush_every: int = 100) -> None:
+    def __init__(self, log: RunLog, path: Path, *, flush_every: int = FLUSH_EVERY_ROWS) -> None:
         if flush_every < 1:
             raise ValueError(f"flush_every must be >= 1 rows, got {flush_every}")
         self.log = log

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import signal
 import socket
 import struct
 import subprocess
@@ -42,7 +43,9 @@ CATEGORIES: dict[str, str] = {
     "reflected": "wrong_role",  # a genuine packet of the other direction
 }
 SO_ATTACH_FILTER = 26  # linux/filter.h; not in the socket module
-REPLAY_AGE_S = 0.1  # replay packets this old: longer than the shim's delay in fuzz_run
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's stamp of each frame
+REPLAY_AGE_S = 0.1  # replay captures this old: their originals are queued at their first hop
+REPLAY_MAX_AGE_S = 1.0  # and no older: far inside the receivers' replay window (4096 packets, 4 s)
 CONTROL_CATEGORY = "control_garbage"  # random bytes or absurd JSON at the shim's control port
 N_DOF = 7  # fr3
 
@@ -137,12 +140,16 @@ class LoopbackSniffer:
         self.sock.setsockopt(socket.SOL_SOCKET, SO_ATTACH_FILTER, fprog)
         self.sock.bind(("lo", 0))
         self.sock.setblocking(False)
+        # capture times from the kernel's stamps (CLOCK_REALTIME, here on the monotonic clock): a
+        # sniffer that fell behind must not take an old frame for a young one
+        self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+        self._realtime_offset_s = time.time() - time.monotonic()
         self.recent: dict[int, deque[tuple[float, bytes]]] = {p: deque(maxlen=keep) for p in sources}
 
     def drain(self, limit: int = 2000) -> None:
         for _ in range(limit):
             try:
-                frame, addr = self.sock.recvfrom(70_000)
+                frame, anc, _, addr = self.sock.recvmsg(70_000, socket.CMSG_SPACE(16))
             except (BlockingIOError, InterruptedError):
                 return
             if addr[2] == socket.PACKET_OUTGOING:  # lo shows each frame twice: keep the incoming copy
@@ -155,19 +162,28 @@ class LoopbackSniffer:
             payload = ip[ihl + 8:]
             box = self.recent.get(sport)
             if box is not None and len(payload) >= HEADER_BYTES:
-                box.append((time.monotonic(), payload))
+                box.append((self._captured_s(anc), payload))
+
+    def _captured_s(self, anc: list) -> float:
+        """A frame's capture time [s, monotonic clock]: the kernel's stamp, or now without one."""
+        for level, kind, data in anc:
+            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= 16:
+                sec, nsec = struct.unpack("qq", data[:16])
+                return sec + nsec * 1e-9 - self._realtime_offset_s
+        return time.monotonic()
 
     def latest(self, port: int) -> bytes | None:
         box = self.recent.get(port)
         return box[-1][1] if box else None
 
     def delivered(self, port: int, min_age_s: float = REPLAY_AGE_S) -> bytes | None:
-        """The newest capture from ``port`` at least ``min_age_s`` old: its original has surely
-        arrived (a faster replay would be delivered first, and skip the packets in between)."""
+        """The newest capture from ``port`` at least ``min_age_s`` old: the kernel has surely queued its
+        original at the receiving socket by then, so a copy sent to that socket now lands behind it.
+        None if that capture is older than ``REPLAY_MAX_AGE_S`` (the replay then falls back to garbage)."""
         now = time.monotonic()
         for t, data in reversed(self.recent.get(port, ())):
             if now - t >= min_age_s:
-                return data
+                return data if now - t < REPLAY_MAX_AGE_S else None
         return None
 
     def close(self) -> None:
@@ -187,8 +203,29 @@ class Tally:
         return sum(self.sent.values())
 
 
+BACKLOG_BYTES = 1 << 20  # the most the target sockets may hold unread (their buffers: 4 MB)
+BURST = 200  # datagrams sent between two looks at the sockets and the captures
+
+
+def socket_queues(ports: list[int]) -> tuple[int, int]:
+    """What the UDP sockets bound to 127.0.0.1 at ``ports`` hold unread [bytes, as the kernel books
+    them], and how many datagrams the kernel dropped at them (a full buffer), from /proc/net/udp."""
+    wanted = {f"0100007F:{p:04X}" for p in ports}
+    queued = drops = 0
+    with open("/proc/net/udp", encoding="ascii") as f:
+        next(f)
+        for line in f:
+            cols = line.split()
+            if cols[1] in wanted:
+                queued += int(cols[4].split(":")[1], 16)
+                drops += int(cols[-1])
+    return queued, drops
+
+
 def attack(base: int, *, packets: int, seconds: float, seed: int = 0, shim: bool = True) -> Tally:
-    """Send ``packets`` hostile datagrams over ``seconds`` to the ports of a ``tdpa run`` at ``base``."""
+    """Send ``packets`` hostile datagrams over at least ``seconds`` to the ports of a ``tdpa run`` at
+    ``base``. Back-pressure: while the target sockets hold more than :data:`BACKLOG_BYTES` unread
+    (a node or the machine stalled), it waits, so no datagram is lost at a full buffer."""
     rng = np.random.default_rng(seed)
     factory = HostileFactory(rng, HEADER_BYTES + max_payload(N_DOF) + TAG_BYTES)
     # target port -> (the node that counts it, the sender of the genuine packets that go there, the
@@ -196,9 +233,13 @@ def attack(base: int, *, packets: int, seconds: float, seed: int = 0, shim: bool
     # from base + 1
     robot_port, cloud_port = base, base + 1
     targets = {robot_port: ("robot", cloud_port, robot_port), cloud_port: ("cloud", robot_port, cloud_port)}
+    # a replay goes where its original went, behind it in the same socket (the shim's, with a shim),
+    # so that it arrives after it whatever the load: a copy that overtook its original would be applied
+    first_hop = {robot_port: robot_port, cloud_port: cloud_port}
     if shim:
         targets[base + 2] = ("cloud", robot_port, cloud_port)  # the shim forwards to the cloud
         targets[base + 3] = ("robot", cloud_port, robot_port)
+        first_hop = {robot_port: base + 3, cloud_port: base + 2, base + 2: base + 2, base + 3: base + 3}
     sniffer = LoopbackSniffer([robot_port, cloud_port])
     sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     ports = list(targets)
@@ -208,7 +249,11 @@ def attack(base: int, *, packets: int, seconds: float, seed: int = 0, shim: bool
     try:
         while tally.total < packets:
             sniffer.drain()
-            due = min(packets, int(packets * (time.monotonic() - t0) / seconds) + 1)
+            if socket_queues(ports)[0] > BACKLOG_BYTES:
+                time.sleep(0.002)
+                continue
+            # on schedule, but in bursts of at most BURST, so the sniffer and the back-pressure keep up
+            due = min(packets, int(packets * (time.monotonic() - t0) / seconds) + 1, tally.total + BURST)
             while tally.total < due:
                 if shim and rng.random() < 0.03:
                     sender.sendto(factory.control_garbage(), ("127.0.0.1", base + 4))
@@ -218,6 +263,8 @@ def attack(base: int, *, packets: int, seconds: float, seed: int = 0, shim: bool
                 port = ports[int(rng.integers(len(ports)))]
                 node, same, other = targets[port]
                 category = categories[int(rng.integers(len(categories)))]
+                if category == "replay":
+                    port = first_hop[port]
                 genuine = sniffer.delivered(same) if category == "replay" else sniffer.latest(same)
                 data, category = factory.make(category, genuine, sniffer.latest(other))
                 sender.sendto(data, ("127.0.0.1", port))
@@ -247,27 +294,60 @@ def _wait_ready(folder: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -
         time.sleep(0.02)
 
 
+ATTACK_GRACE_S = 600.0  # the most an attacked run may outlast its duration (a slow attacker, a stalled node)
+
+
+SETTLED_BYTES = 16 << 10  # what the genuine 1 kHz traffic leaves unread at any instant, at most
+
+
+def _wait_read(ports: list[int], settle_s: float = 0.3, timeout_s: float = 60.0) -> None:
+    """Until the sockets at ``ports`` hold no more than the genuine traffic does (the nodes and the
+    shim read the attack's datagrams), then ``settle_s`` more for the last of them (the shim's delay,
+    one cycle of each node)."""
+    deadline = time.monotonic() + timeout_s
+    while socket_queues(ports)[0] > SETTLED_BYTES:
+        if time.monotonic() > deadline:
+            raise LocalError(f"the sockets at {ports} were never read down to {SETTLED_BYTES} bytes")
+        time.sleep(0.005)
+    time.sleep(settle_s)
+
+
 def _read(out: Path) -> dict[str, dict]:
     return {n: json.loads((out / n / "summary.json").read_text()) for n in ("", "robot", "cloud", "netem")
             if (out / n / "summary.json").is_file()}
 
 
 def fuzz_run(out: Path, *, base: int, duration: float, packets: int, netem: str = "delay 5ms",
-             seed: int = 0) -> dict[str, Any]:
-    """A clean ``tdpa run`` and one under attack, with the same settings; the figures of both, the
-    attack's tally and, per node and reason, what was expected against what was counted."""
+             seed: int = 0, clean: bool = True) -> dict[str, Any]:
+    """A clean ``tdpa run`` (unless ``clean`` is false) and one under attack, with the same settings;
+    the figures of both, the attack's tally and, per node and reason, what was expected against what
+    was counted."""
     runs: dict[str, Any] = {}
     tally = Tally()
+    kernel_drops = 0
     for i, label in enumerate(("clean", "attacked")):
+        if label == "clean" and not clean:
+            continue
         folder = out / label
-        proc = _launch(folder, base + 10 * i, duration, netem)
+        port = base + 10 * i
+        attacked = label == "attacked"
+        # the attacked run ends when every datagram was read, at the earliest after ``duration``: it
+        # is given time enough, and stopped with SIGTERM
+        proc = _launch(folder, port, duration + (ATTACK_GRACE_S if attacked else 0.0), netem)
+        started = time.monotonic()
         try:
             _wait_ready(folder / "robot", proc)
             time.sleep(1.0)  # the session is up
-            if label == "attacked":  # stop 3 s before the end: every datagram is in before the nodes stop
-                tally = attack(base + 10 * i, packets=packets, seconds=max(1.0, duration - 4.0), seed=seed)
+            if attacked:
+                sockets = list(range(port, port + 5))  # the nodes', the shim's and its control socket
+                drops0 = socket_queues(sockets)[1]
+                tally = attack(port, packets=packets, seconds=max(1.0, duration - 4.0), seed=seed, shim=bool(netem))
+                _wait_read(sockets)
+                kernel_drops = socket_queues(sockets)[1] - drops0
+                time.sleep(max(0.0, started + duration - time.monotonic()))
+                proc.send_signal(signal.SIGTERM)
         finally:
-            _, err = proc.communicate(timeout=duration + 120)
+            _, err = proc.communicate(timeout=duration + ATTACK_GRACE_S + 120)
         if proc.returncode != 0:
             raise LocalError(f"tdpa run failed ({proc.returncode}): {err.strip()[-500:]}")
         runs[label] = _read(folder)
@@ -279,5 +359,5 @@ def fuzz_run(out: Path, *, base: int, duration: float, packets: int, netem: str 
     for (_, category), n in tally.sent.items():
         by_category[category] += n
     return {"duration_s": duration, "netem": netem, "sent": tally.total, "sent_by_category": dict(by_category),
-            "check": check, "runs": runs,
+            "check": check, "runs": runs, "kernel_drops": kernel_drops,
             "all_counted": all(v["expected"] == v["counted"] for node in check.values() for v in node.values())}

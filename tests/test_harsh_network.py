@@ -17,7 +17,7 @@ HARSH = {
     "bursty-loss": "delay 40ms loss gemodel 2.5% 10%",  # p/(p + r) = 20 %, bursts of 10 on average
     "reorder-dup": "delay 40ms 2ms reorder 5% duplicate 1%",
 }
-ENERGY_BOUND_J = 50.0  # far above what the channel holds in any of these runs (README, RELIABILITY.md)
+ENERGY_BOUND_J = 50.0  # far above what the channel holds in any of these runs (docs/EXPERIMENTS.md, docs/RELIABILITY.md)
 
 
 def _check(figures: dict) -> None:
@@ -56,6 +56,7 @@ def test_lockstep_sharp_over_seeds(seed: int) -> None:
 
 
 @pytest.mark.realtime
+@pytest.mark.slow
 @pytest.mark.parametrize("case", list(HARSH))
 def test_real_run_of_30_s(case: str, tmp_path, free_base) -> None:
     res = subprocess.run(tdpa("run", "fr3-circle", "--duration", "30", "--base-port", str(free_base()),
