@@ -1,4 +1,4 @@
-"""The fixed-rate scheduler of the real-time nodes (DESIGN.md §4).
+"""The fixed-rate scheduler of the real-time nodes (docs/ARCHITECTURE.md, "Timing").
 
 Absolute deadlines (``next += period``, never ``sleep(period)``): it sleeps until ``spin_ns`` before
 the deadline, then spins. Every cycle's period and compute time go into a preallocated ring buffer.
@@ -65,12 +65,11 @@ class FixedRateScheduler:
             while clock() < deadline:
                 pass
             now = clock()
-            missed_now = 0
-        else:
-            late = now - deadline
-            skipped = late // self.period  # whole slots that passed without a cycle
-            missed_now = skipped + (1 if late - skipped * self.period > self.period // 2 else 0)
-            deadline += skipped * self.period
+        # late when called, or woken late (a sleep that overshot): either way the same rule
+        late = now - deadline
+        skipped = late // self.period  # whole slots that passed without a cycle
+        missed_now = skipped + (1 if late - skipped * self.period > self.period // 2 else 0)
+        deadline += skipped * self.period
         if missed_now:
             self.missed += missed_now
             self.consecutive_missed += missed_now

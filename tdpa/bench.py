@@ -100,40 +100,214 @@ def lockstep_bench(*, repeat: int, out: Path) -> str:
     return _report(out / "bench.json", results, lines)
 
 
-def realtime_bench(*, duration: float, out: Path, base_port: int = 47100) -> str:
-    """``tdpa run fr3-circle`` for ``duration`` s without and with the shim, against lockstep at the same link."""
+FLOOR_MAX_S = 30.0  # each floor bracket's lone loop runs min(duration, this) [s]
+SPIN_S = 5.0  # each floor bracket's pure spin [s]
+GAP_NS = 20_000  # a gap above this in a pure spin counts as stolen [ns]
+# a SCHED_FIFO spin is held back by the kernel for the rest of every second once it has run
+# sched_rt_runtime_us (0.95 s) of it, a pause of the kernel's making, not the machine's: spin in bursts
+# that stay under that budget in any second
+SPIN_BURST_S, SPIN_PAUSE_S = 0.8, 0.2
+
+
+def floor_loop(duration_s: float, *, rt_priority: int | None, period_ns: int = 1_000_000) -> dict[str, Any]:
+    """The machine's floor for a node's loop: a lone ``FixedRateScheduler`` loop with no work for
+    ``duration_s`` [s] under the nodes' policy (:func:`common.realtime.enter_loop`; run it in a child
+    process, the policy stays with the process). Returns ``stats()`` (period error [us], misses), the
+    policy, ``success_rate``: libfranka's success rate of a loop with no work, the share of cycles the
+    scheduler counted no miss in, and ``late_share``: the share of cycles that started more than half
+    a period after their deadline, measured here apart from the scheduler's count (a check of it:
+    the two agree but for cycles that slept through several slots, which count once here)."""
+    from common.realtime import enter_loop, leave_loop
+    from common.scheduler import FixedRateScheduler
+
+    n = max(2, round(duration_s * 1e9 / period_ns))
+    sched = FixedRateScheduler(period_ns, capacity=n)
+    late = np.zeros(n, dtype=np.int64)
+    missed_cycles = 0
+    realtime = enter_loop(sched, rt_priority, None)
+    try:
+        sched.start()
+        for k in range(n):
+            due, missed = sched.deadline, sched.missed
+            late[k] = sched.wait() - due
+            sched.done()
+            missed_cycles += sched.missed > missed
+    finally:
+        leave_loop()
+    return {**sched.stats(), "realtime": realtime, "late_share": float(np.mean(late > period_ns // 2)),
+            "success_rate": 1.0 - missed_cycles / n}
+
+
+def stolen_time(duration_s: float, *, rt_priority: int | None, gap_ns: int = GAP_NS) -> dict[str, Any]:
+    """What the machine takes from a pure spin: ``time.monotonic_ns()`` read in a tight loop for
+    ``duration_s`` [s] of spinning (SCHED_FIFO at ``rt_priority`` where permitted, in bursts of
+    ``SPIN_BURST_S``), every gap above ``gap_ns`` [ns] counted stolen. Returns the stolen share of the
+    spun time, the number of gaps and the longest [ms]."""
+    from common.realtime import try_realtime
+
+    realtime = try_realtime(rt_priority)
+    clock = time.monotonic_ns
+    total, spun, stolen, gaps, longest = int(duration_s * 1e9), 0, 0, 0, 0
+    while spun < total:
+        prev = start = clock()
+        end = start + min(int(SPIN_BURST_S * 1e9), total - spun)
+        while prev < end:
+            now = clock()
+            if now - prev > gap_ns:
+                stolen += now - prev
+                gaps += 1
+                longest = max(longest, now - prev)
+            prev = now
+        spun += prev - start
+        if spun < total:
+            time.sleep(SPIN_PAUSE_S)
+    return {"realtime": realtime, "spun_s": spun / 1e9, "gap_threshold_us": gap_ns / 1e3,
+            "stolen_share": stolen / spun, "gaps": gaps, "longest_gap_ms": longest / 1e6}
+
+
+def floor_bracket(loop_s: float, spin_s: float, rt_priority: int | None) -> dict[str, Any]:
+    """One measurement of the floor: :func:`floor_loop` for ``loop_s`` [s], then :func:`stolen_time`
+    for ``spin_s`` [s], in a fresh (spawned) child process, which their policy dies with."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        loop = pool.submit(floor_loop, loop_s, rt_priority=rt_priority).result()
+        spin = pool.submit(stolen_time, spin_s, rt_priority=rt_priority).result()
+    return {"loop": loop, "spin": spin}
+
+
+FLOOR_COMBINATION = ("the brackets either side of the run: period-error percentiles averaged, counts and shares "
+                     "pooled, the longest run and gap the longer")
+
+
+def combine_floors(a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+    """The floor of a run from the :func:`floor_bracket` either side of it (``FLOOR_COMBINATION``)."""
+    la, lb, sa, sb = a["loop"], b["loop"], a["spin"], b["spin"]
+    cycles, spun = la["cycles"] + lb["cycles"], sa["spun_s"] + sb["spun_s"]
+
+    def pooled(key: str) -> float:
+        return (la[key] * la["cycles"] + lb[key] * lb["cycles"]) / cycles
+
+    loop = {"cycles": cycles, "missed_deadlines": la["missed_deadlines"] + lb["missed_deadlines"],
+            "period_error_us": {k: (v + lb["period_error_us"][k]) / 2 for k, v in la["period_error_us"].items()},
+            "max_consecutive_missed": max(la["max_consecutive_missed"], lb["max_consecutive_missed"]),
+            "late_share": pooled("late_share"), "success_rate": pooled("success_rate")}
+    spin = {"spun_s": spun, "gap_threshold_us": sa["gap_threshold_us"], "gaps": sa["gaps"] + sb["gaps"],
+            "stolen_share": (sa["stolen_share"] * sa["spun_s"] + sb["stolen_share"] * sb["spun_s"]) / spun,
+            "longest_gap_ms": max(sa["longest_gap_ms"], sb["longest_gap_ms"])}
+    return {"loop": loop, "spin": spin}
+
+
+def _ratio(value: float, floor: float) -> float | None:
+    return value / floor if floor > 0 else None
+
+
+def vs_floor(loop: dict[str, Any], floor: dict[str, Any], success: float | None = None) -> dict[str, Any]:
+    """A node's ``loop`` figures (``FixedRateScheduler.stats()``) beside the floor's (the ``loop`` of
+    :func:`combine_floors`), raw and as multiples of it (None where the floor is zero): period error
+    p99 and p99.9 [us], the missed-deadline share (a floor without a miss counts as one missed cycle,
+    ``floor_missed_assumed``: the ratio is then a lower bound), the longest run of misses beside the
+    floor's, and the robot's command ``success`` rate beside the floor's."""
+    pe, fpe = loop["period_error_us"], floor["period_error_us"]
+    share = loop["missed_deadlines"] / max(loop["cycles"], 1)
+    floor_share = max(floor["missed_deadlines"], 1) / floor["cycles"]
+    res: dict[str, Any] = {
+        "p99_us": pe["p99"], "floor_p99_us": fpe["p99"], "p99_x_floor": _ratio(pe["p99"], fpe["p99"]),
+        "p999_us": pe["p999"], "floor_p999_us": fpe["p999"], "p999_x_floor": _ratio(pe["p999"], fpe["p999"]),
+        "missed_share": share, "floor_missed_share": floor_share, "missed_share_x_floor": share / floor_share,
+        "floor_missed_assumed": floor["missed_deadlines"] == 0,
+        "longest_run": loop["max_consecutive_missed"], "floor_longest_run": floor["max_consecutive_missed"]}
+    if success is not None:
+        res.update(success_rate=success, floor_success_rate=floor["success_rate"],
+                   success_x_floor=_ratio(success, floor["success_rate"]))
+    return res
+
+
+def _x(ratio: float | None, digits: int = 1) -> str:
+    return "n/a" if ratio is None else f"{ratio:.{digits}f}x"
+
+
+FLOOR_HEADER = (f"  {'bracket':8s} {'cycles':>6s} {'p50':>5s} {'p99':>5s} {'p99.9':>5s} {'max':>6s} [us] {'missed':>6s} "
+                f"{'share':>8s} {'>0.5 ms late':>12s} {'longest':>7s} {'success':>7s} | {'stolen':>7s} {'gaps':>5s} "
+                f"{'longest gap [ms]':>16s}")
+
+
+def _floor_line(name: str, f: dict[str, Any]) -> str:
+    lp, sp, pe = f["loop"], f["spin"], f["loop"]["period_error_us"]
+    return (f"  {name:8s} {lp['cycles']:6d} {pe['p50']:5.0f} {pe['p99']:5.0f} {pe['p999']:5.0f} {pe['max']:6.0f}      "
+            f"{lp['missed_deadlines']:6d} {100 * lp['missed_deadlines'] / lp['cycles']:6.2f} % "
+            f"{100 * lp['late_share']:10.2f} % {lp['max_consecutive_missed']:7d} {lp['success_rate']:7.4f} | "
+            f"{100 * sp['stolen_share']:5.2f} % {sp['gaps']:5d} {sp['longest_gap_ms']:16.1f}")
+
+
+def realtime_bench(*, duration: float, out: Path, rt_priority: int, base_port: int = 47100) -> str:
+    """``tdpa run fr3-circle`` for ``duration`` s without and with the shim, against lockstep at the same
+    link, and beside the machine's floor (:func:`floor_bracket`, at ``rt_priority``, the robot's)
+    measured before, between and after the runs: each run's loop figures as multiples of the floor of
+    the brackets either side (:func:`combine_floors`, :func:`vs_floor`)."""
     from tdpa.launcher import launch
     from netem.spec import parse_spec
 
     spec = "delay 40ms 2ms loss 3%"
     cases = {"no shim": None, f"shim '{spec}'": spec}
+    loop_s = min(duration, FLOOR_MAX_S)
+    w = max(map(len, cases))  # the case column
+    names = ("before", "between", "after")  # the floor brackets around the two cases
+    brackets = [floor_bracket(loop_s, SPIN_S, rt_priority)]
     results: dict[str, Any] = {"duration_s": duration, "runs": {}}
-    lines = [f"real runs of fr3-circle, {duration:g} s each, on this machine:"]
+    detail = []
     for i, (label, netem) in enumerate(cases.items()):
         sets = [f"scenario.duration_s={duration!r}"]
         sc = load_scenario("fr3-circle", overrides=sets)
         run = launch(sc, "fr3-circle", [], base=base_port + 10 * i, duration=duration, out=out / f"run{i}",
                      netem=netem)
         nodes = {n: json.loads((out / f"run{i}" / n / "summary.json").read_text()) for n in ("robot", "cloud")}
+        brackets.append(floor_bracket(loop_s, SPIN_S, rt_priority))
+        floor = combine_floors(brackets[i], brackets[i + 1])
         link = parse_spec(netem).section() if netem else None
         lock_sets = sets + [f"netem.{d}.{k}={getattr(link, k) if link else 0.0!r}" for d in ("up", "down")
                             for k in ("delay_ms", "jitter_ms", "loss_pct")]
         lock = simulate(load_scenario("fr3-circle", overrides=lock_sets)).summary
+        cs = nodes["robot"]["command_success_rate"]
         entry = {"run": run, "robot_loop": nodes["robot"]["loop"], "cloud_loop": nodes["cloud"]["loop"],
-                 "command_success_rate": nodes["robot"]["command_success_rate"],
-                 "realtime": nodes["robot"]["realtime"], "lockstep_mse_m2": lock["mse_m2"]}
+                 "command_success_rate": cs, "realtime": nodes["robot"]["realtime"],
+                 "lockstep_mse_m2": lock["mse_m2"], "floor": floor,
+                 "vs_floor": {"robot": vs_floor(nodes["robot"]["loop"], floor["loop"], cs["overall"]),
+                              "cloud": vs_floor(nodes["cloud"]["loop"], floor["loop"])}}
         results["runs"][label] = entry
         for n in ("robot", "cloud"):
             lp = nodes[n]["loop"]
             pe = lp["period_error_us"]
-            lines.append(f"  {label:28s} {n}: period error p50/p99/p99.9/max {pe['p50']:.0f}/{pe['p99']:.0f}/"
-                         f"{pe['p999']:.0f}/{pe['max']:.0f} us; compute p50/p99/max {lp['compute_us']['p50']:.0f}/"
-                         f"{lp['compute_us']['p99']:.0f}/{lp['compute_us']['max']:.0f} us; missed "
-                         f"{lp['missed_deadlines']}, longest run {lp['max_consecutive_missed']}")
-        cs = entry["command_success_rate"]
-        lines.append(f"  {label:28s} success rate {cs['overall']:.4f} (worst 100 cycles {cs['worst_window']:.2f}); "
-                     f"MSE real {run.get('mse_m2', float('nan')):.3g} m2 vs lockstep {lock['mse_m2']:.3g} m2; "
-                     f"passivity {'ok' if run.get('passivity_ok') else 'VIOLATED'}; {entry['realtime']['policy']}")
+            detail.append(f"  {label:{w}s} {n}: period error p50/p99/p99.9/max {pe['p50']:.0f}/{pe['p99']:.0f}/"
+                          f"{pe['p999']:.0f}/{pe['max']:.0f} us; compute p50/p99/max {lp['compute_us']['p50']:.0f}/"
+                          f"{lp['compute_us']['p99']:.0f}/{lp['compute_us']['max']:.0f} us; missed "
+                          f"{lp['missed_deadlines']}, longest run {lp['max_consecutive_missed']}")
+        detail.append(f"  {label:{w}s} success rate {cs['overall']:.4f} (worst 100 cycles {cs['worst_window']:.2f}); "
+                      f"MSE real {run.get('mse_m2', float('nan')):.3g} m2 vs lockstep {lock['mse_m2']:.3g} m2; "
+                      f"passivity {'ok' if run.get('passivity_ok') else 'VIOLATED'}; {entry['realtime']['policy']}")
+    results["floor"] = {"loop_s": loop_s, "spin_s": SPIN_S, "rt_priority": rt_priority,
+                        "combination": FLOOR_COMBINATION, "brackets": dict(zip(names, brackets))}
+    lines = [f"machine floor, measured in this run before, between and after the real runs, each in a child process "
+             f"({brackets[0]['loop']['realtime']['policy']}, priority {rt_priority} asked, the robot's):",
+             f"  a lone FixedRateScheduler loop at 1 ms with no work for {loop_s:g} s, then a pure spin on "
+             f"time.monotonic_ns() for {SPIN_S:g} s ({SPIN_BURST_S:g} s bursts, under the kernel's RT throttle), "
+             f"every gap > {GAP_NS / 1e3:g} us counted stolen",
+             FLOOR_HEADER, *[_floor_line(name, b) for name, b in zip(names, brackets)],
+             f"real runs of fr3-circle, {duration:g} s each, beside their floor: {FLOOR_COMBINATION} "
+             f"(>=: the floor missed no cycle, one is assumed)",
+             f"  {'case':{w}s} {'node':5s} {'p99 [us]':>8s} {'x floor':>7s} {'p99.9 [us]':>10s} {'x floor':>7s} "
+             f"{'missed':>8s} {'x floor':>9s} {'longest run':>11s} {'floor':>5s} {'success':>7s} {'floor':>7s} "
+             f"{'x floor':>7s}"]
+    for label, entry in results["runs"].items():
+        for n, r in entry["vs_floor"].items():
+            success = (f" {r['success_rate']:7.4f} {r['floor_success_rate']:7.4f} {_x(r['success_x_floor'], 3):>7s}"
+                       if n == "robot" else "")
+            lines.append(f"  {label:{w}s} {n:5s} {r['p99_us']:8.0f} {_x(r['p99_x_floor']):>7s} {r['p999_us']:10.0f} "
+                         f"{_x(r['p999_x_floor']):>7s} {100 * r['missed_share']:6.2f} % "
+                         f"{('>=' if r['floor_missed_assumed'] else '') + _x(r['missed_share_x_floor']):>9s} "
+                         f"{r['longest_run']:11d} {r['floor_longest_run']:5d}{success}")
+    lines += ["raw figures of the runs:", *detail]
     return _report(out / "bench_realtime.json", results, lines)
 
 

@@ -100,3 +100,23 @@ def test_time_off_the_cpu_in_the_middle_of_a_cycle_is_reported() -> None:
     st = s.stats()
     assert st["compute_us"]["max"] == pytest.approx(25_000, abs=5)
     assert st["compute_us"]["off_cpu_max"] == pytest.approx(24_800, abs=5)
+
+
+def test_a_sleep_that_wakes_late_is_a_miss_too() -> None:
+    """The VM may wake a sleeping loop past its deadline: a wake 0.7 ms late misses the slot, one
+    2.3 ms late the two slots it slept through (the schedule stays on its grid), one 0.3 ms late misses none."""
+    clock = FakeClock()
+    s = _sched(clock)
+    overshoot = iter([0, 700_000, 2_300_000, 300_000, 0])
+
+    def sleep(seconds: float) -> None:
+        clock.sleep(seconds)
+        clock.now += next(overshoot)
+
+    s.sleep = sleep
+    first = s.deadline
+    for _ in range(5):
+        s.wait()
+        s.done()
+    assert s.missed == 1 + 2 and s.max_consecutive_missed == 3
+    assert (s.deadline - first) % MS == 0  # still on the grid
