@@ -29,11 +29,23 @@ from common.node_report import begin_loop, identity, packets, port_figures, rtt_
 from common.runlog import RunLog
 from common.realtime import leave_loop
 from common.scheduler import FixedRateScheduler
+from common.status import STATUS_NAME, StatusFile, share
 from common.udp_endpoint import UdpEndpoint
 
 DEFAULT_CAPACITY_S = 600.0
 LEAD_NS = 150_000  # wake this long after a state packet arrives (more than the spin, so that select sees it)
 PLL_GAIN = 0.05
+
+
+def _status(status: StatusFile, core: CloudCore, t_s: float | None, session_cycles: int) -> dict:
+    """This second's ``status.json``: the time since the session's start ``t_s`` [s] (None before
+    it), this cycle's reference ``x_ref`` and virtual tool ``x_c`` [m], beta now [rad/(N·m·s)] and the
+    share of the last second's session cycles in which the PC acted (``beta_active``)."""
+    started = core.started
+    return {"node": "cloud", "t_s": t_s, "session": started,
+            "x_ref": core.x_ref.tolist() if started else None, "x_c": core.controller.x.tolist() if started else None,
+            "beta": core.port.coef,
+            "beta_active": share(status.since("pc", core.port.active_steps), status.since("cycles", session_cycles))}
 
 
 class _ArrivalSleep:
@@ -79,6 +91,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     port = core.port
     end_reason = "duration"
     ident = identity("cloud", scenario, security, session_id)
+    status = StatusFile(out / STATUS_NAME)
     stream, realtime = begin_loop(out, log, ident, sched, rt_priority, cpu)
     t0 = None
     k = 0  # cycles since this process started
@@ -123,10 +136,13 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 j += 1
             sched.done()
             stream.due()  # in the slack before the next deadline
+            if status.due(now):  # once a second of the host clock, in the slack too
+                status.write(now, _status(status, core, None if t0 is None else (now - t0) * 1e-9, j))
             k += 1
     finally:
         leave_loop()
         endpoint.close()
+        status.close()
     summary = {
         **ident,
         "ended": end_reason,

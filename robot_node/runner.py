@@ -23,11 +23,27 @@ from common.node_report import (begin_loop, identity, packets, port_figures, rtt
 from common.runlog import RunLog
 from common.realtime import leave_loop
 from common.scheduler import FixedRateScheduler
+from common.status import STATUS_NAME, StatusFile, share
 from common.udp_endpoint import UdpEndpoint
 from robot_node.core import RobotCore
 from robot_node.plant import MujocoPlant
 
 DEFAULT_CAPACITY_S = 600.0  # cycles kept in the log when no duration is given
+
+
+def _status(status: StatusFile, core: RobotCore, x_r: np.ndarray, t_s: float, rtts: np.ndarray, n_rtt: int,
+            cycles: int) -> dict:
+    """This second's ``status.json``: the node time ``t_s`` [s], the tool position ``x_r`` [m] of this
+    cycle, the median round trip of the last second's fresh commands ``rtt_ms`` [ms], the share of
+    the last second's session cycles with a fresh command (``success``) and of its cycles in which
+    the PC acted (``alpha_active``), alpha now [N·m·s/rad] and the core's state."""
+    new = rtts[n_rtt - status.since("rtt", n_rtt):n_rtt]
+    in_session = core.cycle - core.session_cycle if core.session_cycle >= 0 else 0
+    return {"node": "robot", "t_s": t_s, "state": core.state, "x_r": x_r.tolist(),
+            "rtt_ms": float(np.median(new)) * 1e-6 if new.size else None,
+            "success": share(status.since("fresh", core.fresh_cycles), status.since("session", in_session)),
+            "alpha": core.port.coef,
+            "alpha_active": share(status.since("pc", core.port.active_steps), status.since("cycles", cycles))}
 
 
 def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,
@@ -56,6 +72,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     end_reason = "duration"
     port = core.port
     ident = identity("robot", scenario, security, session_id)
+    status = StatusFile(out / STATUS_NAME)
     stream, realtime = begin_loop(out, log, ident, sched, rt_priority, cpu)
     t0 = None
     k = 0
@@ -78,8 +95,9 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             if not diverged and not speed <= speed_limit:
                 diverged = f"joint speed |dq_r| = {speed:.3g} rad/s > {speed_limit:g} at {(now - t0) * 1e-9:.3f} s"
             tau = -core.safe_damping * dq if diverged else step.tau
+            x_r = plant.tool
             if k < capacity:
-                a["x_r"][k] = plant.tool
+                a["x_r"][k] = x_r
             plant.apply(tau)
             if k < capacity:
                 got = core.rx.counters.fresh > fresh_before
@@ -95,10 +113,13 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 log.steps = k + 1
             sched.done()
             stream.due()  # in the slack before the next deadline
+            if status.due(now):  # once a second of the host clock, in the slack too
+                status.write(now, _status(status, core, x_r, (now - t0) * 1e-9, rtts, n_rtt, k + 1))
             k += 1
     finally:
         leave_loop()
         endpoint.close()
+        status.close()
     session = core.session_cycle
     summary = {
         **ident,

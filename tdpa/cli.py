@@ -79,7 +79,7 @@ def sim(scenario: str, variants: list[str], overrides: tuple[str, ...], seed: in
     A diverging run stops early and reports "stable": false; the exit code is still 0.
     """
     from tdpa.lockstep import simulate
-    from tdpa.report import one_line, side_by_side
+    from tdpa.report import faults_line, one_line, side_by_side
 
     scenarios = [load_scenario(scenario, variant=v, overrides=list(overrides), seed=seed) for v in variants]
     summaries = []
@@ -91,6 +91,8 @@ def sim(scenario: str, variants: list[str], overrides: tuple[str, ...], seed: in
         result = simulate(sc, out_dir=folder)
         summaries.append(result.summary)
         click.echo(f"{one_line(result.summary)} -> {folder / 'summary.json'}")
+        if line := faults_line(result.summary):
+            click.echo(line)
     if len(summaries) > 1:
         click.echo("")
         click.echo(side_by_side(summaries))
@@ -101,6 +103,35 @@ def presets() -> None:
     """List the bundled scenario presets."""
     for name in preset_names():
         click.echo(f"{name:16s} {load_scenario(name).scenario.description}")
+
+
+@main.command("config-doc", epilog="""\b
+Examples:
+  tdpa config-doc                            # print the markdown
+  tdpa config-doc --out docs/CONFIG.md       # regenerate it (make config-doc)
+  tdpa config-doc --check docs/CONFIG.md     # exit 1 when it is stale""")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the markdown to this file instead of printing it.")
+@click.option("--check", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Exit 1 with a one-line message when this file differs from what the code generates.")
+@click.pass_context
+def config_doc(ctx: click.Context, out: Path | None, check: Path | None) -> None:
+    """Render every scenario key (type, unit, default, valid values, meaning) from common/config.py as markdown."""
+    from common.config_doc import render, stale
+
+    if out is not None and check is not None:
+        raise click.UsageError("give --out or --check, not both")
+    if check is not None:
+        problem = stale(check)
+        if problem:
+            click.echo(f"error: {problem}", err=True)
+            ctx.exit(1)
+        click.echo(f"{check} is up to date")
+    elif out is not None:
+        out.write_text(render(), encoding="utf-8")
+        click.echo(f"wrote {out}")
+    else:
+        click.echo(render(), nl=False)
 
 
 def _floats(ctx: click.Context, param: click.Parameter, value: str) -> list[float]:
@@ -215,7 +246,7 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
 Examples:
   tdpa bench                 # lockstep speed of planar-fig5 and fr3-circle, plus a profile
   tdpa bench lockstep --repeat 9
-  tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim
+  tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim, beside the machine's floor
   tdpa bench netem           # the shim's delay and loss accuracy against a loopback baseline
   tdpa bench fuzz --packets 200000 --duration 30   # a live run under attack against a clean one
   tdpa bench auth            # per-packet cost of --insecure, the default MAC and --encrypt""")
@@ -232,7 +263,9 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
 
     lockstep: real-time factor (median and best of REPEAT) with and without the run log, against a
     reference workload timed in the same run, and a profile of one FR3 run by component.
-    realtime: the loop timing, success rate and tracking of real runs against lockstep at the same link.
+    realtime: the loop timing, success rate and tracking of real runs against lockstep at the same link,
+    and the loop figures as multiples of the machine's floor (a lone loop with no work, a pure spin)
+    measured before, between and after the runs.
     netem: the shim's realized delay and loss against the configured ones, at 1 kHz on loopback.
     fuzz: random and mutated datagrams at every port of a live run (needs CAP_NET_RAW to capture
     genuine packets), against a clean run: loop timing, tracking, and each datagram's drop reason.
@@ -243,7 +276,7 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
     if what == "lockstep":
         click.echo(lockstep_bench(repeat=repeat, out=out))
     elif what == "realtime":
-        click.echo(realtime_bench(duration=duration or 60.0, out=out))
+        click.echo(realtime_bench(duration=duration or 60.0, out=out, rt_priority=_RT_PRIORITY["robot"]))
     elif what == "netem":
         click.echo(netem_bench(packets=packets or 5000, out=out))
     elif what == "fuzz":
@@ -471,14 +504,24 @@ Examples:
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key in every node.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/SCENARIO-real); robot/, cloud/, netem/ below it.")
+@click.option("--quiet", is_flag=True, help="No status line while the run goes on.")
 @_security_options
 def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: str, base_port: int,
-        overrides: tuple[str, ...], out: Path | None, key_file: Path | None, insecure: bool, encrypt: bool) -> None:
+        overrides: tuple[str, ...], out: Path | None, quiet: bool, key_file: Path | None, insecure: bool,
+        encrypt: bool) -> None:
     """Launch the robot node, the cloud node and optionally the netem shim as OS processes on loopback.
 
-    Waits for them, merges their logs and prints one report; Ctrl-C or SIGTERM stops all of them
+    Waits for them, merges their logs, prints one report and writes OUT/run.png (the tool's paths,
+    the tracking error, alpha, beta and the energies over time); Ctrl-C or SIGTERM stops all of them
     cleanly, and each still writes its log and summary. Without --key-file the nodes get a fresh
     key, made for this run and deleted after it.
+
+    While it runs, one status line a second (none with --quiet): t, the robot's time [s]; err,
+    |x_r - x_ref| [mm], the robot's tool against the cloud's reference, sampled within 3 ms of each
+    other on the host clock (3-D, as the report's final error); RTT, the robot's median round trip
+    over the last second [ms]; success, the share of the last second's cycles with a fresh command;
+    PC α and β, the share of the last second's cycles in which the robot's and the cloud's passivity
+    controller acted; the robot's state (waiting, active, safe). "—": not known yet.
     """
     from netem.spec import parse_spec
     from tdpa.launcher import launch
@@ -492,8 +535,15 @@ def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: s
         _security(key_file, insecure, encrypt)  # a bad key file fails here, not in two children
     out = out or Path("runs") / f"{sc.scenario.name}-real"
     summary = launch(sc, scenario, list(overrides), base=base_port, duration=duration, out=out, netem=netem_spec,
-                     backend=delay_backend, key_file=key_file, insecure=insecure, encrypt=encrypt)
+                     backend=delay_backend, key_file=key_file, insecure=insecure, encrypt=encrypt,
+                     progress=None if quiet else sys.stdout)
     click.echo(run_report(out, summary))
+    if summary["merged"]:
+        from tdpa.plots import real_run_figure
+
+        click.echo(f"wrote {real_run_figure(out, out / 'run.png', scheme=sc.tdpa.scheme)}")
+    else:
+        click.echo(f"no run.png: {summary['reason']}")
 
 
 @main.group(epilog="""\b

@@ -4,8 +4,9 @@ Ports from ``base``: robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-
 shim's control socket P+4 (``tdpa netem set``). Without a shim the nodes talk directly. SIGINT or
 SIGTERM to the launcher is passed on as SIGTERM; every child finishes its log and summary. A child
 that dies without a clean exit (kill -9, a crash) keeps its start-up summary, which the launcher marks
-with the signal, and its streamed ``log.part``. Afterwards the launcher merges the two logs (same host
-clock) into the run's tracking and passivity figures, on the lockstep definitions.
+with the signal, and its streamed ``log.part``. While they run, the launcher may print one status line
+a second from the nodes' ``status.json`` (tdpa/progress.py). Afterwards it merges the two logs (same
+host clock) into the run's tracking and passivity figures, on the lockstep definitions.
 
 Authentication: the nodes get ``--key-file``; without one, a fresh key in a private temporary file
 that is deleted when the run ends.
@@ -21,7 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from common.config import Scenario
 from common.envelope import Security
@@ -30,6 +31,7 @@ from common.keyfile import generate_key, write_key
 from common.node_report import NO_CLEAN_EXIT
 from common.summary import write_summary
 from tdpa.merge import merged_figures
+from tdpa.progress import watch
 
 HOST = "127.0.0.1"
 
@@ -88,11 +90,13 @@ def _wait_ready(dirs: list[Path], procs: dict[str, subprocess.Popen], timeout_s:
 
 def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
            netem: str | None, backend: str = "shim", key_file: Path | None = None, insecure: bool = False,
-           encrypt: bool = False) -> dict[str, Any]:
+           encrypt: bool = False, progress: TextIO | None = None) -> dict[str, Any]:
     """Start the children, wait for them, forward signals, merge the logs; return the run summary.
 
     backend "shim": the netem shim process carries the impairment; "tc": the kernel's netem on ``lo``,
     filtered to the robot's and the cloud's ports, applied before the nodes start and removed on exit.
+    progress: a stream for one status line a second while the robot runs (tdpa/progress.py), or
+    None for none.
     """
     from netem.tc import apply_commands, clear_commands, detect_support, run_commands
 
@@ -149,6 +153,8 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
                 procs[name] = subprocess.Popen(cmds[name], stdout=subprocess.DEVNULL, stderr=err,
                                                start_new_session=True)
         deadline = time.monotonic() + duration + 60.0  # start-up (model loading) plus a margin
+        if progress is not None:
+            watch(procs["robot"], out, progress, deadline=deadline)
         for p in procs.values():
             try:
                 p.wait(timeout=max(1.0, deadline - time.monotonic()))

@@ -14,9 +14,13 @@ import numpy as np  # noqa: E402
 
 from common.errors import ConfigError  # noqa: E402
 from common.runlog import load  # noqa: E402
+from tdpa.merge import merged_rows  # noqa: E402
 from tdpa.sweep import aggregate  # noqa: E402
 
 _COLORS = {"no-tdpa": "tab:gray", "baseline": "tab:red", "modified": "tab:blue"}
+# the PCs' coefficients: a damping and an admittance (energy scheme), the share of a wave taken out (wave)
+_COEF_LABELS = {"energy": ("α [N·m·s/rad]", "β [rad/(N·m·s)]"),
+                "wave": ("α (1 − wave scale)", "β (1 − wave scale)")}
 
 
 def mse_vs_rtt(rows: list[dict[str, Any]], path: Path, title: str = "") -> Path:
@@ -84,6 +88,77 @@ def run_figure(run_dirs: list[Path], path: Path) -> Path:
         axes[3, col].plot(t, log["beta"], color="tab:purple", lw=0.6)
         axes[3, col].set_ylabel("β [rad/(N·m·s)]")
         axes[3, col].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def real_run_figure(out: Path, path: Path, *, scheme: str = "energy") -> Path:
+    """A ``tdpa run``'s figure from OUT/robot's and OUT/cloud's logs, merged on the host clock as for
+    the run's figures (:func:`tdpa.merge.merged_rows`). Left: the tool's paths in the plane it moved in
+    most. Right, over the robot's time: the tracking error, alpha, beta, and the energies: the
+    channel's E_obs with its passivity bound -(S1 + S2), and each port's balance W1, W2. The title
+    comes from OUT/summary.json when there is one; ``scheme``: the TDPA scheme (the PCs' units)."""
+    rows = merged_rows(load(out / "robot"), load(out / "cloud"))
+    if rows is None:
+        raise ConfigError(f"{out}: nothing to plot, the cloud never received a state packet")
+    run = json.loads((out / "summary.json").read_text(encoding="utf-8")) if (out / "summary.json").is_file() else {}
+    t = rows["t"]
+    fig = plt.figure(figsize=(13, 8))
+    grid = fig.add_gridspec(4, 2, width_ratios=(1.0, 1.4))
+    ax = fig.add_subplot(grid[:, 0])
+    spread = np.ptp(np.vstack([rows["x_ref"], rows["x_r"]]), axis=0)
+    i, j = sorted(np.argsort(spread)[-2:])
+    ref = rows["x_ref"][:, [i, j]]
+    if np.ptp(ref, axis=0).max() > 0.0:
+        ax.plot(ref[:, 0], ref[:, 1], "k--", lw=0.9, label="x_ref (reference)")
+    else:  # a point reference: a line of no length would not show
+        ax.plot(ref[:1, 0], ref[:1, 1], "kx", ms=9, label="x_ref (reference)")
+    ax.plot(rows["x_c"][:, i], rows["x_c"][:, j], color="tab:red", lw=0.7, label="x_c (cloud's virtual robot)")
+    ax.plot(rows["x_r"][:, i], rows["x_r"][:, j], color="tab:blue", lw=0.7, label="x_r (robot)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(f"{'xyz'[i]} [m]")
+    ax.set_ylabel(f"{'xyz'[j]} [m]")
+    ax.set_title(f"tool paths in the {'xyz'[i]}-{'xyz'[j]} plane")
+    ax.legend(fontsize=8, loc="upper right")
+    axes = [fig.add_subplot(grid[0, 1])]
+    axes += [fig.add_subplot(grid[k, 1], sharex=axes[0]) for k in (1, 2, 3)]
+    axes[0].plot(t, np.linalg.norm(rows["x_r"] - rows["x_ref"], axis=1) * 1e3, color="tab:blue", lw=0.7)
+    axes[0].set_ylabel("|x_r − x_ref|, 3-D [mm]")
+    if run.get("evaluation_start_s"):
+        axes[0].axvline(run["evaluation_start_s"], color="gray", ls=":", lw=1, label="MSE window starts")
+    alpha_label, beta_label = _COEF_LABELS.get(scheme, ("α", "β"))
+    for a, name, color, label, who in ((axes[1], "alpha", "tab:green", alpha_label, "α: the robot's PC"),
+                                       (axes[2], "beta", "tab:purple", beta_label, "β: the cloud's PC")):
+        coef = rows[name]
+        acted = coef > 0
+        a.set_ylabel(label)
+        if acted.any():  # log scale, as the peaks are orders of magnitude above the typical values;
+            # dots, as a PC may act every other cycle
+            a.semilogy(t[acted], coef[acted], ".", color=color, ms=1.5,
+                       label=f"{who}, acting in {acted.mean():.0%} of the cycles")
+        else:
+            a.plot(t, coef, color=color, lw=0.8, label=f"{who}, never acting")
+    e = axes[3]
+    e.plot(t, rows["E_obs"], color="k", lw=0.9, label="E_obs (channel)")
+    e.plot(t, -(rows["S1"] + rows["S2"]), color="k", ls=":", lw=0.9, label="−(S1 + S2): E_obs stays above it")
+    e.plot(t, rows["W1"], color="tab:green", lw=0.7, label="W1 (robot port)")
+    e.plot(t, rows["W2"], color="tab:purple", lw=0.7, label="W2 (cloud port)")
+    e.set_ylabel("energy [J]")
+    e.set_xlabel("t [s] (robot node)")
+    for a in axes[:-1]:
+        a.tick_params(labelbottom=False)
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8, loc="upper left" if a is e else "best", ncol=2 if a is e else 1,
+                     markerscale=1 if a is e else 5)
+    if run:
+        mse = f"in-plane MSE {run['mse_m2']:.2e} m²" if run.get("mse_m2") is not None else "no MSE"
+        passive = "passivity ok" if run.get("passivity_ok") else "passivity VIOLATED"
+        fig.suptitle(f"{run['scenario']} [{run['variant']}] real run, netem: {run.get('netem') or 'none'}: "
+                     f"{mse}, {passive}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
