@@ -1,6 +1,6 @@
 """The TDPA passivity observer / passivity controller (PO/PC) of one channel port, as a pure class.
 
-One class serves both sides (DESIGN.md §2, paper eqs. 8-15, 17, 24):
+One class serves both sides (docs/ARCHITECTURE.md, "The TDPA"; paper eqs. 8-15, 17, 24):
 
 * ``impedance`` (robot, port 1): flow ``v = dq_r``, effort ``f = -tau_d``; the PC modifies the effort,
   ``f_hat = f + alpha*v``, i.e. ``tau_r = tau_d - alpha*dq_r``; the gate is on ``|v|^2``.

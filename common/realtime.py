@@ -1,4 +1,4 @@
-"""Real-time scheduling for the node processes, where the OS allows it (DESIGN.md §4).
+"""Real-time scheduling for the node processes, where the OS allows it (docs/ARCHITECTURE.md, "Timing").
 
 SCHED_FIFO keeps a 1 kHz loop ahead of ordinary processes on a busy machine; the loops sleep most of
 each period, and Linux's RT throttling keeps a share of the CPU for everything else. Where the call is

@@ -20,7 +20,7 @@ PASSIVITY_TOL_J = 1e-9  # floating-point tolerance of the passivity check [J]
 
 
 def passivity_margin(e_obs: np.ndarray, s1: np.ndarray, s2: np.ndarray) -> np.ndarray:
-    """``E_obs + S1 + S2`` per step [J]; the invariant says it is never below zero (DESIGN.md §2)."""
+    """``E_obs + S1 + S2`` per step [J]; the invariant says it is never below zero (docs/ARCHITECTURE.md, "The invariant")."""
     return e_obs + s1 + s2
 
 

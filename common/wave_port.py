@@ -1,7 +1,7 @@
 """Wave variables and the wave-domain passivity observer/controller of one side (Sun et al., eqs. 18-34).
 
 The wave transformation, per joint with wave impedance ``b`` [N·m·s/rad] (docs/WAVE.md derives the
-signs against DESIGN.md §2's power pairs). With the robot's port ``(dq_r, -tau_d)`` and the cloud's
+signs against docs/ARCHITECTURE.md, "Signs and power pairs"). With the robot's port ``(dq_r, -tau_d)`` and the cloud's
 ``(dq_c, tau_c)``, both positive into the channel:
 
 * robot (velocity in, torque out): ``tau_d = -b dq_r - sqrt(2b) v``, sends ``u = sqrt(2b) dq_r + v``;

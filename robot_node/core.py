@@ -1,6 +1,6 @@
 """The robot core, sans-IO: received command bytes and the plant state in, torque and state bytes out.
 
-Per step (DESIGN.md §2, robot side): hold-last command, running-max peer energy, shortage credit
+Per step (docs/ARCHITECTURE.md, "The robot side, step by step"): hold-last command, running-max peer energy, shortage credit
 ``eta*ts*dq^T D dq``, impedance PC ``tau_r = tau_d - alpha*dq_r``, then one state packet. Given the
 actuators' torque limits (``tau_bounds``), the observer books ``clip(tau_d)``, the torque the motors
 can apply, and the PC's damping stays within the limits; the balance is bounded by ``w_max`` of the

@@ -1,4 +1,4 @@
-"""The TDPA invariant under any channel: E_obs >= -(S1 + S2) at every step (DESIGN.md §2).
+"""The TDPA invariant under any channel: E_obs >= -(S1 + S2) at every step (docs/ARCHITECTURE.md, "The invariant").
 
 Hypothesis drives both real cores and the MuJoCo plant through scripted channels: per-packet delays
 of 0-500 steps (so packets reorder), loss of 0-50 %, and duplicates.

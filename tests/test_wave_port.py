@@ -115,7 +115,7 @@ def test_stable_and_passive_under_every_preset(scenario: str, preset: str, varia
 
 @pytest.mark.parametrize("preset", PRESETS)
 def test_without_its_pc_the_wave_scheme_is_not_passive_under_a_varying_delay(preset: str) -> None:
-    # seed 1: under the sharp delay seed 0 happens to stay passive overall (README, "The wave scheme")
+    # seed 1: under the sharp delay seed 0 happens to stay passive overall (docs/EXPERIMENTS.md, "Energy against wave")
     s = simulate(_preset("planar-fig5", preset, "no-tdpa", 30.0, seed=1)).summary
     assert not s["passivity_ok"] and s["energy_obs_min_J"] < -0.01 and min(s["w1_min_J"], s["w2_min_J"]) < 0
 

@@ -1,5 +1,5 @@
 <!--
-  Franka Research 3, written for tdpa-cloud from Franka's published parameters (DESIGN.md §3):
+  Franka Research 3, written for tdpa-cloud from Franka's published parameters (docs/ARCHITECTURE.md, "The robot models"):
   - kinematics: Craig (modified) DH, a/d/alpha per joint; body i sits at (a, -d sin(alpha), d cos(alpha))
     with orientation RotX(alpha) in body i-1, and joint i turns about its local z; flange d = 0.107 past joint 7;
   - inertials: franka_description robots/fr3/inertials.yaml, explicit, in the DH link frames
