@@ -25,7 +25,8 @@ import numpy as np
 from cloud_node.core import CloudCore
 from common.config import Scenario
 from common.envelope import Security, new_session_id
-from common.node_report import begin_loop, identity, packets, port_figures, rtt_ms, write_outputs
+from common.node_report import (begin_loop, identity, packets, port_figures, rtt_ms, tell_mismatch,
+                                 write_outputs)
 from common.runlog import RunLog
 from common.realtime import leave_loop
 from common.scheduler import FixedRateScheduler
@@ -93,6 +94,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     ident = identity("cloud", scenario, security, session_id)
     status = StatusFile(out / STATUS_NAME)
     stream, realtime = begin_loop(out, log, ident, sched, rt_priority, cpu)
+    told = False  # what differs from a misconfigured peer, said once on stderr
     t0 = None
     k = 0  # cycles since this process started
     j = 0  # cycles since the session started: the run's duration and the log count these
@@ -136,6 +138,7 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 j += 1
             sched.done()
             stream.due()  # in the slack before the next deadline
+            told = tell_mismatch("cloud", core.rx, told)
             if status.due(now):  # once a second of the host clock, in the slack too
                 status.write(now, _status(status, core, None if t0 is None else (now - t0) * 1e-9, j))
             k += 1

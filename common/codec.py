@@ -14,7 +14,7 @@ from typing import NamedTuple
 import msgpack
 import numpy as np
 
-from common.errors import RemoteError
+from common.errors import LocalError, RemoteError
 
 PROTOCOL_VERSION = 1
 KIND_STATE = 1
@@ -77,6 +77,10 @@ def encode(packet: Packet) -> bytes:
     return _PACK([PROTOCOL_VERSION, KIND_COMMAND, seq, t_ns, echo_seq, echo_t_ns, float(e_in), _vec(tau)])
 
 
+MAX_DOF = 32  # the most joints a receiver admits a peer's packet for, before the MAC: a peer set up for
+# another robot then authenticates and is refused as config_mismatch, not as oversize
+
+
 def max_payload(n_dof: int) -> int:
     """The longest payload a packet for ``n_dof`` joints can have [bytes]: a msgpack array header,
     seven header fields of at most 9 bytes each, and two vectors with their bin headers."""
@@ -88,7 +92,7 @@ class Decoder:
 
     def __init__(self, n_dof: int) -> None:
         if n_dof < 1:
-            raise ValueError(f"n_dof must be >= 1, got {n_dof}")
+            raise LocalError(f"n_dof must be >= 1, got {n_dof}")
         self.n_dof = n_dof
         self._vec_bytes = 8 * n_dof
 

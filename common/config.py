@@ -5,7 +5,9 @@ close-match suggestion, bad values with the valid choices. All of it raises :cla
 Each key's unit, valid values and meaning sit in its field's metadata (:func:`doc`), which
 ``tdpa config-doc`` renders as docs/CONFIG.md.
 
-Layering: file -> variant (``no-tdpa`` | ``baseline`` | ``modified``) -> ``--set KEY=VALUE`` overrides.
+Layering: file -> variant (``no-tdpa`` | ``baseline`` | ``modified``) -> ``--set KEY=VALUE`` overrides
+-> ``--seed``. An explicit variant (``--variant``) sets its [tdpa] switches over the file's; the file's
+own top-level ``variant`` only fills the switches its [tdpa] leaves out.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from common.errors import ConfigError
-from common.passivity_port import SCHEMES as PORT_SCHEMES
+from common.errors import ConfigError, EnvironmentFailure, LocalError
+from common.channel import SCHEMES as CHANNEL_SCHEMES
 
 VARIANTS: tuple[str, ...] = ("no-tdpa", "baseline", "modified")
 # What each variant sets in [tdpa]: the published framework before the paper is "baseline".
@@ -32,7 +34,8 @@ VARIANT_SETTINGS: dict[str, dict[str, bool]] = {
     "baseline": {"enabled": True, "drift_compensation": False, "shortage": False},
     "modified": {"enabled": True, "drift_compensation": True, "shortage": True},
 }
-SCHEMES: tuple[str, ...] = tuple(PORT_SCHEMES)
+CUSTOM = "custom"  # what a run reports whose switches match no variant; never a variant to choose
+SCHEMES: tuple[str, ...] = tuple(CHANNEL_SCHEMES)  # the registered channel schemes (common/channel/)
 CONTROLLERS: tuple[str, ...] = ("cartesian_pd", "cartesian_impedance")  # = cloud_node.controllers.REGISTRY (tested)
 DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal", "pareto", "paretonormal", "gamma")
@@ -231,7 +234,7 @@ class TdpaSection:
         "—", "[0, 1)", "Remark 1's d̄: a static gain sqrt(1 - d̄) on incoming waves (wave scheme)."))
 
     def __post_init__(self) -> None:
-        _choice(self.scheme, SCHEMES, "scheme")
+        _choice(self.scheme, tuple(CHANNEL_SCHEMES), "scheme")  # the live registry: a plugin may add one
         if not self.wave_b or any(not b > 0 for b in self.wave_b):
             raise ConfigError(f"wave_b = {list(self.wave_b)} must be one or more values > 0 [N·m·s/rad]")
         if not 0.0 <= self.delay_rate_bound < 1.0:
@@ -273,6 +276,16 @@ class TdpaSection:
             raise ConfigError(
                 f"tdpa.k_pos: I - ts*K_pos is not Schur (spectral radius {radius:.6g} >= 1); "
                 f"for a diagonal K_pos choose 0 < k < 2/ts = {2 / ts_s:g} 1/s")
+
+
+def variant_of(tdpa: TdpaSection) -> str:
+    """The variant whose switches (VARIANT_SETTINGS) ``tdpa`` has, else ``CUSTOM``."""
+    return next((v for v in VARIANTS if all(getattr(tdpa, k) == on for k, on in VARIANT_SETTINGS[v].items())),
+                CUSTOM)
+
+
+# The LinkSection keys that combine with a spec; the spec's words stand for all the others.
+_WITH_SPEC: tuple[str, ...] = ("spec", "trace_csv", "trace_repeat")
 
 
 @dataclass(frozen=True)
@@ -319,8 +332,9 @@ class LinkSection:
     schedule_period_s: float = field(default=1.0, metadata=doc(
         "s", '> 0 for "sine" (checked when the link is built)', "The sine schedule's period."))
     spec: str = field(default="", metadata=doc(
-        "—", "empty, or tc-netem words", 'The same in tc-netem words, e.g. "delay 40ms 2ms loss 3%"; when given, '
-        "it replaces every key above."))
+        "—", "empty, or tc-netem words; not with any key above off its default",
+        'The same in tc-netem words, e.g. "delay 40ms 2ms loss 3%": give it or the keys above, not both '
+        "(`--set \"netem.up={spec = '...'}\"` replaces a file's whole table)."))
     trace_csv: str = field(default="", metadata=doc(
         "—", "empty, or a CSV file", "A `time_s, delay_ms[, lost]` trace replayed as the base delay (a path "
         "relative to the config file)."))
@@ -350,6 +364,15 @@ class LinkSection:
             raise ConfigError("reorder_gap and overhead_bytes must be >= 0")
         if not 0.0 <= self.loss_pct <= 100.0:
             raise ConfigError(f"loss_pct = {self.loss_pct} must lie in [0, 100]")
+        if self.spec and (given := self.given_fields()):  # which of the two to drop is the author's call
+            raise ConfigError(f"spec: give spec or fields ({', '.join(given)}), not both; to put a spec in "
+                              "place of a file's fields, --set the whole table, e.g. "
+                              "--set \"netem.up={spec = 'delay 40ms'}\"")
+
+    def given_fields(self) -> tuple[str, ...]:
+        """The keys a spec stands for that differ from their defaults, in field order."""
+        return tuple(f.name for f in dataclasses.fields(self)
+                     if f.name not in _WITH_SPEC and getattr(self, f.name) != f.default)
 
 
 @dataclass(frozen=True)
@@ -415,7 +438,8 @@ class FaultSection:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A whole scenario. ``source`` is the file it came from (None for built ones)."""
+    """A whole scenario. ``source`` is the file it came from (None for built ones); ``variant`` is not
+    passed but derived from ``tdpa`` (:func:`variant_of`), so every summary names what actually ran."""
 
     scenario: ScenarioSection = field(default_factory=ScenarioSection)
     robot: RobotSection = field(default_factory=RobotSection)
@@ -424,12 +448,14 @@ class Scenario:
     tdpa: TdpaSection = field(default_factory=TdpaSection)
     netem: NetemSection = field(default_factory=NetemSection)
     faults: tuple[FaultSection, ...] = ()
-    variant: str = field(default="modified", metadata=doc(
-        "—", _one_of(VARIANTS), "The [tdpa] switches the run uses, set over the file's and under --set."))
+    variant: str = field(default="modified", init=False, metadata=doc(
+        "—", _one_of(VARIANTS), "Named [tdpa] switches (table below) that fill the ones the file's [tdpa] "
+        "leaves out; `--variant` sets them over the file's instead. A run reports the variant its switches "
+        f'match, else "{CUSTOM}".'))
     source: str | None = None
 
     def __post_init__(self) -> None:
-        _choice(self.variant, VARIANTS, "variant")
+        object.__setattr__(self, "variant", variant_of(self.tdpa))  # frozen: the one write, at construction
         if self.tdpa.drift_compensation:
             # Schur check without the model: a full matrix is checked here, a diagonal per entry.
             k = np.asarray(self.tdpa.k_pos, dtype=float)
@@ -464,7 +490,7 @@ def bundled_models_dir() -> Path:
     """robot_node/models, located without importing any node code."""
     spec = find_spec("robot_node")
     if spec is None or not spec.submodule_search_locations:
-        raise ConfigError("the robot_node package is not installed; cannot find bundled models")
+        raise EnvironmentFailure("the robot_node package is not installed; cannot find bundled models")
     return Path(next(iter(spec.submodule_search_locations))) / "models"
 
 
@@ -472,7 +498,7 @@ def presets_dir() -> Path:
     """The bundled scenario presets (the ``configs`` package data)."""
     spec = find_spec("configs")
     if spec is None or not spec.submodule_search_locations:
-        raise ConfigError("the configs package is not installed; no bundled presets")
+        raise EnvironmentFailure("the configs package is not installed; no bundled presets")
     return Path(next(iter(spec.submodule_search_locations)))
 
 
@@ -517,7 +543,7 @@ def _coerce(tp: Any, value: Any, key: str) -> Any:
             return tuple(_coerce(tuple[float, ...], v, key) if isinstance(v, (list, tuple))
                          else _coerce(float, v, key) for v in items)
         return tuple(_coerce(item_tp, v, key) for v in items)
-    raise ConfigError(f"{key}: unsupported type {tp}")  # a programming error, named for the reader
+    raise LocalError(f"{key}: unsupported type {tp}")  # a programming error, named for the reader
 
 
 def build(cls: type, data: Mapping[str, Any], *, prefix: str = "") -> Any:
@@ -577,7 +603,11 @@ def resolve_source(name_or_path: str) -> Path:
 
 def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: list[str] = (),
                   seed: int | None = None) -> Scenario:
-    """Load a scenario file or preset, then apply the variant, ``--set`` overrides and the seed."""
+    """Load a scenario file or preset, then apply the variant, ``--set`` overrides and the seed.
+
+    ``variant`` (``--variant``, or ``--set variant=X``) sets its [tdpa] switches over the file's; without
+    it the file's own top-level ``variant``, if any, fills only the switches its [tdpa] leaves out.
+    """
     path = resolve_source(name_or_path)
     try:
         tree = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -586,15 +616,21 @@ def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: l
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
     tree.setdefault("scenario", {}).setdefault("name", path.stem)
-    if variant is not None:
-        tree["variant"] = variant
-    chosen = tree.get("variant", "modified")
-    if isinstance(chosen, str) and chosen in VARIANT_SETTINGS:
+    sets = [parse_override(text) for text in overrides]
+    # --set variant=X is --variant X (the last one wins): it, too, is asked for on the command line
+    variant = next((value for key, value in reversed(sets) if key == ["variant"]), variant)
+    named = tree.pop("variant", None)  # not a Scenario field to pass: Scenario derives its variant
+    chosen = variant if variant is not None else named
+    if chosen is not None:
+        chosen = _coerce(str, chosen, "variant")
+        _choice(chosen, VARIANTS, "variant")
+        own = tree.get("tdpa") if variant is None else None  # the file's switches hold against its own variant
         for key, value in VARIANT_SETTINGS[chosen].items():
-            _set(tree, ["tdpa", key], value)
-    for text in overrides:
-        key, value = parse_override(text)
-        _set(tree, key, value)
+            if not (isinstance(own, dict) and key in own):
+                _set(tree, ["tdpa", key], value)
+    for key, value in sets:
+        if key != ["variant"]:
+            _set(tree, key, value)
     if seed is not None:
         _set(tree, ["scenario", "seed"], seed)
     scenario = build(Scenario, tree)

@@ -123,8 +123,10 @@ def render() -> str:
         f"<!-- Generated from common/config.py by `{COMMAND}` (`make config-doc`); do not edit by hand. -->",
         "",
         "A scenario is a TOML file or a bundled preset (`tdpa presets`). Its settings are layered: the file, "
-        "then the `variant`'s `[tdpa]` switches, then `--set KEY=VALUE` overrides (e.g. "
-        "`--set netem.up.delay_ms=20`). Unknown keys are rejected with a close match, bad values with the valid "
+        "then a variant's `[tdpa]` switches, then `--set KEY=VALUE` overrides (e.g. "
+        "`--set netem.up.delay_ms=20`), then `--seed`. A variant given on the command line (`--variant`) sets "
+        "its switches over the file's; the file's own `variant` only fills the switches its `[tdpa]` leaves out. "
+        "Unknown keys are rejected with a close match, bad values with the valid "
         "choices. An array key also takes a single value (an array of one); a float key takes an integer.",
     ]
     for table in tables():

@@ -2,10 +2,13 @@
 
 Wire format (little-endian), in front of the codec's msgpack payload::
 
-    version u8 (0xA1) | flags u8 | body length u16 | sender session u64 | peer session u64 | seq u64
+    version u8 (0xA2) | flags u8 | body length u16 | sender session u64 | peer session u64 | seq u64 |
+    configuration digest (18 bytes, common/shared_config.py)
     body (payload, or ChaCha20-Poly1305 ciphertext with its 16-byte tag) | MAC tag (16 bytes, mac mode)
 
-flags: bits 0-1 the sender's role (1 robot, 2 cloud), bit 2 MAC, bit 3 encrypted. A session id is a
+flags: bits 0-1 the sender's role (:class:`Role`: 1 robot, 2 cloud; 3 is free for a third node), bit 2
+MAC, bit 3 encrypted. The digest names what the two nodes must share (scheme, joints, period, model,
+the scheme's parameters); a receiver refuses a peer whose digest is not its own. A session id is a
 random u64 drawn by each node process at start; the peer session is the id of the peer incarnation
 the sender is talking to (0: none yet). The whole header is authenticated.
 
@@ -23,17 +26,28 @@ import hmac
 import secrets
 import struct
 from dataclasses import dataclass, field
+from enum import IntEnum
 from typing import Literal, NamedTuple
 
-from common.errors import ConfigError
+from common.errors import EnvironmentFailure, LocalError
+from common.shared_config import DIGEST_BYTES
 
-VERSION = 0xA1
-ROLE_ROBOT, ROLE_CLOUD = 1, 2
-ROLE_NAMES = {ROLE_ROBOT: "robot", ROLE_CLOUD: "cloud"}
+VERSION = 0xA2  # 0xA1 had no configuration digest
+
+
+class Role(IntEnum):
+    """Who sent a frame (the flags' bits 0-1)."""
+
+    ROBOT = 1
+    CLOUD = 2
+
+
+ROLE_ROBOT, ROLE_CLOUD = Role.ROBOT, Role.CLOUD
+ROLE_NAMES = {role: role.name.lower() for role in Role}
 FLAG_MAC, FLAG_ENCRYPT = 0x04, 0x08
 _MODE_FLAGS = {"insecure": 0, "mac": FLAG_MAC, "encrypt": FLAG_ENCRYPT}
-_HEADER = struct.Struct("<BBHQQQ")
-HEADER_BYTES = _HEADER.size  # 28
+_HEADER = struct.Struct(f"<BBHQQQ{DIGEST_BYTES}s")
+HEADER_BYTES = _HEADER.size  # 46
 TAG_BYTES = 16
 MAX_UDP_PAYLOAD = 65507
 Mode = Literal["insecure", "mac", "encrypt"]
@@ -50,9 +64,9 @@ class Security:
 
     def __post_init__(self) -> None:
         if self.mode not in _MODE_FLAGS:
-            raise ConfigError(f"security mode '{self.mode}' is not one of {', '.join(MODES)}")
+            raise LocalError(f"security mode '{self.mode}' is not one of {', '.join(MODES)}")
         if self.mode != "insecure" and (self.key is None or len(self.key) != 32):
-            raise ConfigError(f"security mode '{self.mode}' needs a 32-byte key (tdpa keygen FILE, --key-file FILE)")
+            raise LocalError(f"security mode '{self.mode}' needs a 32-byte key (tdpa keygen FILE, --key-file FILE)")
         if self.mode == "encrypt":
             _aead_class()  # fail at start-up, not at the first packet
 
@@ -68,19 +82,22 @@ def lockstep_security(seed: int) -> Security:
 
 
 class Frame(NamedTuple):
-    """An authenticated frame: the sender's and its peer's session ids, seq, the codec payload."""
+    """An authenticated frame: the sender's and its peer's session ids, seq, the codec payload, and the
+    sender's configuration digest."""
 
     sender: int
     peer: int
     seq: int
     payload: bytes
+    config: bytes
 
 
 def _aead_class():
     try:
         from cryptography.hazmat.primitives.ciphers.aead import ChaCha20Poly1305
     except ImportError:
-        raise ConfigError("--encrypt needs the 'cryptography' package: pip install 'tdpa-cloud[encrypt]'") from None
+        raise EnvironmentFailure("--encrypt needs the 'cryptography' package: "
+                                 "pip install 'tdpa-cloud[encrypt]'") from None
     return ChaCha20Poly1305
 
 
@@ -89,16 +106,20 @@ class Envelope:
 
     role: this node's role (ROLE_ROBOT or ROLE_CLOUD); session: this process's session id (u64, != 0);
     max_payload: the longest codec payload the peer can legitimately send [bytes]; longer frames are
-    dropped as oversize before any other work.
+    dropped as oversize before any other work. config: this node's configuration digest
+    (:meth:`common.shared_config.SharedConfig.digest`), sent in every frame.
     """
 
-    def __init__(self, role: int, security: Security, session: int, *, max_payload: int) -> None:
+    def __init__(self, role: int, security: Security, session: int, *, max_payload: int, config: bytes) -> None:
         if role not in ROLE_NAMES:
-            raise ValueError(f"role must be one of {sorted(ROLE_NAMES)}, got {role}")
+            raise LocalError(f"role must be one of {sorted(ROLE_NAMES)}, got {role}")
         if not 0 < session < 1 << 64:
-            raise ValueError(f"session id must be a non-zero u64, got {session}")
+            raise LocalError(f"session id must be a non-zero u64, got {session}")
+        if len(config) != DIGEST_BYTES:
+            raise LocalError(f"a configuration digest has {DIGEST_BYTES} bytes, got {len(config)}")
         self.role = role
         self.peer_role = ROLE_CLOUD if role == ROLE_ROBOT else ROLE_ROBOT
+        self.config = config
         self.security = security
         self.session = session
         self._mode_flags = _MODE_FLAGS[security.mode]
@@ -123,7 +144,7 @@ class Envelope:
         """The datagram for ``payload`` with sequence number ``seq``, addressed to peer session ``peer``."""
         mode = self.security.mode
         body_len = len(payload) + (TAG_BYTES if mode == "encrypt" else 0)
-        header = _HEADER.pack(VERSION, self._flags, body_len, self.session, peer, seq)
+        header = _HEADER.pack(VERSION, self._flags, body_len, self.session, peer, seq, self.config)
         if mode == "mac":
             return header + payload + hashlib.blake2b(header + payload, key=self._own_key,
                                                       digest_size=TAG_BYTES).digest()
@@ -140,7 +161,7 @@ class Envelope:
             return "bad_version"
         if n < HEADER_BYTES:
             return "truncated"
-        _, flags, body_len, sender, peer, seq = _HEADER.unpack_from(data)
+        _, flags, body_len, sender, peer, seq, config = _HEADER.unpack_from(data)
         if flags & 0xF0:
             return "malformed"
         mode_flags = flags & (FLAG_MAC | FLAG_ENCRYPT)
@@ -152,7 +173,7 @@ class Envelope:
             return "wrong_role"
         mode = self.security.mode
         if mode == "insecure":
-            return Frame(sender, peer, seq, data[HEADER_BYTES:])
+            return Frame(sender, peer, seq, data[HEADER_BYTES:], config)
         cached = self._peer_keys.get(sender)
         key, aead = cached if cached else (self._session_key(self.peer_role, sender), None)
         header = data[:HEADER_BYTES]
@@ -172,7 +193,7 @@ class Envelope:
             if len(self._peer_keys) >= 16:  # a few restarts' worth; authenticated sessions only
                 self._peer_keys.clear()
             self._peer_keys[sender] = (key, aead)
-        return Frame(sender, peer, seq, payload)
+        return Frame(sender, peer, seq, payload, config)
 
 
 def _nonce(seq: int) -> bytes:

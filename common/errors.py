@@ -1,4 +1,4 @@
-"""The one error hierarchy of tdpa-cloud (as h11: local versus remote, plus configuration)."""
+"""The one error hierarchy of tdpa-cloud (as h11: local versus remote, plus configuration and environment)."""
 
 
 class TdpaError(Exception):
@@ -15,3 +15,7 @@ class LocalError(TdpaError):
 
 class ConfigError(TdpaError):
     """The configuration is wrong: unknown key, bad value, missing file."""
+
+
+class EnvironmentFailure(TdpaError):
+    """The machine let us down: a child process failed, a capability or package is missing, a port is taken."""

@@ -10,7 +10,7 @@ import secrets
 import stat
 from pathlib import Path
 
-from common.errors import ConfigError
+from common.errors import ConfigError, LocalError
 
 KEY_BYTES = 32
 KEY_FILE_ENV = "TDPA_KEY_FILE"
@@ -24,7 +24,7 @@ def generate_key() -> bytes:
 def write_key(path: Path, key: bytes, *, overwrite: bool = False) -> Path:
     """Write ``key`` as hex to ``path`` with mode 0600 (created that way, never world-readable)."""
     if len(key) != KEY_BYTES:
-        raise ConfigError(f"a key has {KEY_BYTES} bytes, got {len(key)}")
+        raise LocalError(f"a key has {KEY_BYTES} bytes, got {len(key)}")
     flags = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | (0 if overwrite else os.O_EXCL)
     try:
         fd = os.open(path, flags, 0o600)

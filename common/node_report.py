@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import time
 from pathlib import Path
 
@@ -10,10 +11,9 @@ import numpy as np
 
 from common.config import Scenario
 from common.envelope import Security
-from common.passivity_port import PassivityPort
+from common.channel import Port
 from common.realtime import enter_loop
 from common.scheduler import FixedRateScheduler
-from common.wave_port import WavePort
 from common.receiver import Receiver
 from common.runlog import LogStream, RunLog
 from common.summary import PASSIVITY_TOL_J, write_summary
@@ -29,8 +29,17 @@ def packets(endpoint: UdpEndpoint, rx: Receiver) -> dict:
     dropped = c.dropped()
     return {"sent": endpoint.sent, "send_errors": endpoint.send_errors, "received": c.received,
             "fresh": c.fresh, "lost_est": rx.lost_estimate, **dropped,
-            "hostile": sum(v for k, v in dropped.items() if k not in ("stale", "replayed")),
-            "last_drop_reason": rx.last_error or None, "peer_sessions": rx.session_changes}
+            "hostile": sum(v for k, v in dropped.items() if k not in ("stale", "replayed", "config_mismatch")),
+            "last_drop_reason": rx.last_error or None, "peer_sessions": rx.session_changes,
+            "config_mismatch_detail": rx.mismatch or None}
+
+
+def tell_mismatch(node: str, rx: Receiver, told: bool) -> bool:
+    """Print once on stderr what differs from a peer whose configuration is not ours; True once told."""
+    if rx.mismatch and not told:
+        print(f"{node}: refusing the peer's packets, its configuration differs: {rx.mismatch}", file=sys.stderr)
+        return True
+    return told
 
 
 def rtt_ms(samples_ns: np.ndarray) -> dict:
@@ -51,7 +60,7 @@ def success_rate(fresh: np.ndarray, window: int = 100) -> dict:
     return {"overall": float(f.mean()), "worst_window": worst, "window_cycles": window}
 
 
-def port_figures(port: PassivityPort | WavePort, side: int) -> dict:
+def port_figures(port: Port, side: int) -> dict:
     """A node's passivity figures: its port's ``W >= 0`` at every step where its PC could act (with
     the running-max rule, this side's share of the channel's passivity; a deficit the torque limits
     left counts), the lowest W over all steps, the largest deficit the epsilon gate left (a flow

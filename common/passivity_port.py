@@ -21,7 +21,6 @@ from typing import Literal
 import numpy as np
 
 from common.errors import LocalError
-from common.wave_port import WavePort
 
 PortKind = Literal["impedance", "admittance"]
 PORT_KINDS: tuple[str, ...] = ("impedance", "admittance")
@@ -178,16 +177,3 @@ def _bounded(base: np.ndarray, x: np.ndarray, need: float, lo: np.ndarray,
         return float(c_at[-1]), out, False
     c = need / x2.sum() if k == 0 else float((need - reached[k - 1]) / slope[k - 1])
     return c, np.clip(base + c * x, lo, hi), True
-
-
-# Channel passivation schemes by name (``tdpa.scheme``): the port class each side instantiates.
-SCHEMES: dict[str, type] = {"energy": PassivityPort, "wave": WavePort}
-
-
-def build_port(tdpa, kind: PortKind, ts_s: float) -> PassivityPort | WavePort:
-    """The port of ``tdpa.scheme`` for one side (``kind``: impedance = robot, admittance = cloud).
-    ``tdpa``: a :class:`common.config.TdpaSection`."""
-    if tdpa.scheme == "wave":
-        return WavePort(ts_s, enabled=tdpa.enabled, delay_rate_bound=tdpa.delay_rate_bound)
-    return PassivityPort(kind, ts_s, epsilon=tdpa.epsilon, enabled=tdpa.enabled,
-                         w_max=tdpa.robot_w_max_J if kind == "impedance" else math.inf)

@@ -8,6 +8,10 @@ reports the change through ``peer_session`` and ``session_changes``, for the cor
 accounting. With ``require_ack`` (the robot) only frames addressed to this node's own session count:
 a command computed for an earlier robot process is never applied.
 
+Configuration: a frame whose digest (common/shared_config.py) is not ours comes from a peer that runs
+another scheme, robot or period; it is dropped as ``config_mismatch`` before it can start a session,
+and ``mismatch`` names what differs, once.
+
 Loss is hold-last; a packet older than the newest seen (by seq) is stale and not applied. Nothing here
 raises on bad input.
 """
@@ -19,9 +23,10 @@ from dataclasses import dataclass, fields
 from typing import Iterable
 
 from common.codec import Decoder, Packet
-from common.envelope import Envelope, Frame
+from common.envelope import ROLE_NAMES, Envelope, Frame
 from common.errors import RemoteError
 from common.replay_window import ReplayWindow
+from common.shared_config import describe
 
 # why a datagram was dropped, in the order the checks run
 REASONS: tuple[str, ...] = (
@@ -33,6 +38,7 @@ REASONS: tuple[str, ...] = (
     "mode_mismatch",  # MAC-only vs encrypted vs insecure: the peer is configured differently
     "wrong_role",  # not sent by the peer's role (e.g. our own packets reflected back)
     "forged",  # the MAC or the AEAD tag does not verify: altered, forged, truncated or another key
+    "config_mismatch",  # authenticated, but the peer runs another scheme, robot or period (common/shared_config.py)
     "other_session",  # from a retired peer session, or (robot) addressed to another incarnation of us
     "replayed",  # a sequence number already seen in this session: a replay or a network duplicate
     "stale",  # older than the newest packet held (reordered or too old): not applied
@@ -51,6 +57,7 @@ class RxCounters:
     mode_mismatch: int = 0
     wrong_role: int = 0
     forged: int = 0
+    config_mismatch: int = 0
     other_session: int = 0
     replayed: int = 0
     stale: int = 0
@@ -81,6 +88,7 @@ class Receiver:
         self.acked = False
         self.counters = RxCounters()
         self.last_error = ""
+        self.mismatch = ""  # what differs from the first peer whose configuration did (empty: none)
         self._first_seq = -1
         self._session_fresh = self._session_stale = 0
         self._lost_before = 0  # lost in earlier peer sessions
@@ -94,6 +102,12 @@ class Receiver:
             frame = self.envelope.open(data)
             if type(frame) is not Frame:
                 self._drop(frame, frame)
+                continue
+            if frame.config != self.envelope.config:
+                self._drop("config_mismatch", "the peer's configuration differs")
+                if not self.mismatch:
+                    self.mismatch = describe(self.envelope.config, frame.config, ROLE_NAMES[self.envelope.role],
+                                             ROLE_NAMES[self.envelope.peer_role])
                 continue
             if frame.sender in self._retired or (self.require_ack and frame.peer != own):
                 self._drop("other_session", "a frame of another session")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+from common.errors import LocalError
+
 Verdict = Literal["newest", "late", "replayed", "too_old"]
 
 
@@ -17,7 +19,7 @@ class ReplayWindow:
 
     def __init__(self, size: int = 4096) -> None:
         if size < 1:
-            raise ValueError(f"size must be >= 1, got {size}")
+            raise LocalError(f"size must be >= 1, got {size}")
         self.size = size
         self._full = (1 << size) - 1
         self.reset()

@@ -10,16 +10,20 @@ end writes ``log.npz`` and removes ``log.part``; :func:`load` reads either.
 ``log.part`` format: one JSON header line (``format``, ``n_dof``, ``fields`` with their shapes), then
 chunks of ``u64 rows`` followed by each block of that many rows, float64 little-endian: the scalars
 as one (rows, len(SCALARS)) block, then every vector field in the header's order. A chunk cut short
-by a kill is ignored.
+by a kill is ignored. A corrupt or foreign file raises :class:`~common.errors.ConfigError` naming it.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
+
+from common.errors import ConfigError, LocalError
 
 # field -> per-step shape ("n" = joints). Units in the comments.
 FIELDS: dict[str, tuple[int | str, ...]] = {
@@ -83,7 +87,7 @@ class LogStream:
 
     def __init__(self, log: RunLog, path: Path, *, flush_every: int = FLUSH_EVERY_ROWS) -> None:
         if flush_every < 1:
-            raise ValueError(f"flush_every must be >= 1 rows, got {flush_every}")
+            raise LocalError(f"flush_every must be >= 1 rows, got {flush_every}")
         self.log = log
         self.path = Path(path)
         self.flush_every = flush_every
@@ -122,14 +126,40 @@ class LogStream:
             self.path.unlink(missing_ok=True)
 
 
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read the run log: {exc.strerror}") from None
+
+
+def _check_fields(path: Path, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``arrays`` if they hold every field of :data:`FIELDS`, else a ConfigError naming ``path``."""
+    missing = [name for name in FIELDS if name not in arrays]
+    if missing:
+        raise ConfigError(f"{path}: not a tdpa run log (no {', '.join(missing[:3])}"
+                          f"{', ...' if len(missing) > 3 else ''})")
+    return arrays
+
+
 def load_part(path: str | Path) -> dict[str, np.ndarray]:
     """Read a ``log.part`` (a streamed log, e.g. of a killed node) into a dict of arrays."""
-    raw = Path(path).read_bytes()
-    end = raw.index(b"\n")
-    header = json.loads(raw[:end])
-    if header.get("format") != PART_FORMAT:
-        raise ValueError(f"{path}: not a {PART_FORMAT} file")
-    shapes = {name: tuple(shape) for name, shape in header["fields"].items()}
+    path = Path(path)
+    raw = _read_bytes(path)
+    not_ours = ConfigError(f"{path}: not a {PART_FORMAT} file (a node's streamed log.part)")
+    try:
+        end = raw.index(b"\n")
+        header = json.loads(raw[:end])
+    except ValueError:  # no header line, or not JSON (UnicodeDecodeError is a ValueError too)
+        raise not_ours from None
+    if not isinstance(header, dict) or header.get("format") != PART_FORMAT:
+        raise not_ours
+    try:
+        shapes = {str(name): tuple(int(d) for d in shape) for name, shape in header["fields"].items()}
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise not_ours from None
+    if any(d < 1 for shape in shapes.values() for d in shape):
+        raise not_ours
     scalars = [n for n, sh in shapes.items() if sh == ()]
     vectors = [n for n, sh in shapes.items() if sh != ()]
     row_floats = len(scalars) + sum(int(np.prod(shapes[n])) for n in vectors)
@@ -150,20 +180,32 @@ def load_part(path: str | Path) -> dict[str, np.ndarray]:
             chunks[n].append(flat[at:at + k].reshape(rows, *shapes[n]))
             at += k
         pos += 8 + size
-    return {n: np.concatenate(c) if c else np.zeros((0, *shapes[n])) for n, c in chunks.items()}
+    arrays = {n: np.concatenate(c) if c else np.zeros((0, *shapes[n])) for n, c in chunks.items()}
+    return _check_fields(path, arrays)
 
 
 def load(path: str | Path) -> dict[str, np.ndarray]:
     """Read a run's log into a dict of arrays: a ``log.npz``, a ``log.part``, or a run folder (its
-    ``log.npz``, else the ``log.part`` a killed node left)."""
+    ``log.npz``, else the ``log.part`` a killed node left). A file that is missing, corrupt or not a
+    tdpa run log (one without every field of :data:`FIELDS`) raises ConfigError naming it."""
     path = Path(path)
     if path.is_dir() or (path.suffix == ".npz" and not path.exists()):
         folder = path if path.is_dir() else path.parent
         path = folder / "log.npz" if (folder / "log.npz").exists() else folder / "log.part"
+        if not path.exists():
+            raise ConfigError(f"{folder}: no log.npz or log.part")
     if path.suffix == ".part":
         return load_part(path)
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file")
+    if not zipfile.is_zipfile(path):  # np.load would also take a .npy or a pickle
+        raise ConfigError(f"{path}: not a log.npz (not a numpy .npz archive)")
+    try:
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):  # a torn or altered archive
+        raise ConfigError(f"{path}: a corrupt log.npz") from None
+    return _check_fields(path, arrays)
 
 
 def to_dataframe(path: str | Path):  # -> pandas.DataFrame; pandas is optional

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import socket
 
-from common.errors import ConfigError
+from common.errors import ConfigError, EnvironmentFailure
 
 MAX_DATAGRAM = 65535
 RECEIVE_BUFFER_BYTES = 4 << 20  # room for a burst of large hostile datagrams without losing our own
@@ -53,7 +53,7 @@ class UdpEndpoint:
             self.sock.bind(resolve(bind, "--bind"))
         except OSError as exc:
             self.sock.close()
-            raise ConfigError(f"cannot bind {bind[0]}:{bind[1]}: {exc.strerror}") from None
+            raise EnvironmentFailure(f"cannot bind {bind[0]}:{bind[1]}: {exc.strerror}") from None
         self.sock.setblocking(False)
         self.receive_buffer = enlarge_receive_buffer(self.sock)
         self.sent = 0

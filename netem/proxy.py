@@ -21,7 +21,7 @@ from typing import Callable
 
 import numpy as np
 
-from common.errors import ConfigError, TdpaError
+from common.errors import EnvironmentFailure, RemoteError, TdpaError
 from common.udp_endpoint import enlarge_receive_buffer, resolve
 from netem.link import Link
 from netem.spec import parse_spec
@@ -85,7 +85,7 @@ class UdpShim:
             sock.bind(resolve(addr, "address"))
         except OSError as exc:
             sock.close()
-            raise ConfigError(f"cannot bind {addr[0]}:{addr[1]}: {exc.strerror}") from None
+            raise EnvironmentFailure(f"cannot bind {addr[0]}:{addr[1]}: {exc.strerror}") from None
         sock.setblocking(False)
         enlarge_receive_buffer(sock)
         try:
@@ -187,13 +187,13 @@ class UdpShim:
             try:
                 request = json.loads(data)
                 if not isinstance(request, dict) or not set(request) <= {"up", "down"} or not request:
-                    raise ValueError('send {"up": SPEC} and/or {"down": SPEC}')
+                    raise RemoteError('send {"up": SPEC} and/or {"down": SPEC}')
                 links = {d: parse_spec(str(w)).link(f"{self.seed}/{d}/{self.changes}") for d, w in request.items()}
                 for d, link in links.items():
                     self.set_link(d, link)
                     self.specs[d] = str(request[d])
                 reply = {"ok": True, "specs": self.specs}
-            except (ValueError, TdpaError, RecursionError) as exc:  # RecursionError: absurdly nested JSON
+            except (ValueError, TdpaError, RecursionError) as exc:  # not JSON (or UTF-8); absurdly nested JSON
                 self.control_rejected += 1
                 reply = {"ok": False, "error": str(exc)[:200]}
             try:

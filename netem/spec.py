@@ -219,7 +219,7 @@ def parse_spec(spec: str) -> NetemSpec:
 
 
 def build_link(cfg: LinkSection, seed: int | str, base_dir: str | None = None) -> Link:
-    """The Link of a config table: its ``spec`` words if given, else its simple fields; plus its trace."""
+    """The Link of a config table: its ``spec`` words or its fields (LinkSection refuses both); plus its trace."""
     from pathlib import Path
 
     spec = parse_spec(cfg.spec) if cfg.spec else NetemSpec(

@@ -13,7 +13,7 @@ import os
 import shutil
 import subprocess
 
-from common.errors import ConfigError, LocalError
+from common.errors import ConfigError, EnvironmentFailure, LocalError
 from netem.spec import NetemSpec, parse_spec
 
 ROOTS: tuple[str, ...] = ("prio", "htb")
@@ -114,13 +114,13 @@ def show_commands(dev: str) -> list[list[str]]:
 
 
 def run_commands(cmds: list[list[str]], *, netns: str | None = None, ignore_errors: bool = False) -> list[str]:
-    """Run each command (in ``netns`` if given); raise ConfigError with tc's own message on failure."""
+    """Run each command (in ``netns`` if given); raise EnvironmentFailure with tc's own message on failure."""
     outputs = []
     for cmd in cmds:
         full = (["ip", "netns", "exec", netns] if netns else []) + cmd
         res = subprocess.run(full, capture_output=True, text=True)
         if res.returncode and not ignore_errors:
-            raise ConfigError(f"'{' '.join(cmd)}' failed: {res.stderr.strip() or res.stdout.strip()}")
+            raise EnvironmentFailure(f"'{' '.join(cmd)}' failed: {res.stderr.strip() or res.stdout.strip()}")
         outputs.append(res.stdout)
     return outputs
 

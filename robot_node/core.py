@@ -22,26 +22,45 @@ energy that nobody injected. Until such a command arrives the robot stays in ``s
 
 A state packet goes out every cycle in every state, so a cloud can start at any time.
 
-Wave scheme (``port`` a :class:`~common.wave_port.WavePort`, ``wave_b`` given): the command carries
-the wave ``v`` and the state the wave ``u`` in the place of dq; per step ``v`` is drawn through the
-wave PC, ``tau_r = -b dq - sqrt(2b) v`` and ``u = sqrt(2b) dq + v`` (common/wave_port.py). Outside
-``active`` the robot sends ``u = 0``: a wave with energy the robot does not back would be energy
-from nothing.
+The channel scheme (``tdpa.scheme``) is a plugin (common/channel/): the core holds its robot side,
+which turns the newest command into the torque to apply and the vector the state packet carries, and
+never asks which scheme it is. The states are a transition table (:data:`TRANSITIONS`).
 """
 
 from __future__ import annotations
 
+from enum import Enum, StrEnum
 from typing import Iterable, NamedTuple
 
 import numpy as np
 
-from common.codec import CommandPacket, StatePacket, encode, max_payload
+from common.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payload
 from common.config import Scenario
 from common.envelope import ROLE_ROBOT, Envelope, Security
-from common.errors import ConfigError, LocalError
-from common.passivity_port import PassivityPort, build_port
-from common.wave_port import WavePort
+from common.errors import ConfigError
+from common.channel import SCHEMES, RobotSide
 from common.receiver import Receiver
+from common.shared_config import SharedConfig
+from common.state_machine import StateMachine
+
+
+class RobotState(StrEnum):
+    WAITING = "waiting"  # no command yet: local damping only
+    ACTIVE = "active"  # the cloud's torque through the channel's PC
+    SAFE = "safe"  # no fresh command for safe_after cycles: local damping only
+
+
+class RobotEvent(Enum):
+    COMMAND = "a fresh command"
+    SILENCE = "safe_after cycles without a fresh command"
+
+
+TRANSITIONS: dict[tuple[RobotState, RobotEvent], RobotState] = {
+    (RobotState.WAITING, RobotEvent.COMMAND): RobotState.ACTIVE,
+    (RobotState.ACTIVE, RobotEvent.COMMAND): RobotState.ACTIVE,
+    (RobotState.SAFE, RobotEvent.COMMAND): RobotState.ACTIVE,
+    (RobotState.ACTIVE, RobotEvent.SILENCE): RobotState.SAFE,
+}
 
 
 class RobotStep(NamedTuple):
@@ -52,35 +71,27 @@ class RobotStep(NamedTuple):
 
 
 class RobotCore:
-    """Robot side of the channel. ``damping``: the robot's viscous D [N·m·s/rad], shape (n,).
+    """Robot side of the channel around ``side``, the scheme's robot side (common/channel/).
 
-    ``eta``: shortage share in [0, 1]; 0 disables the augmentation. ``safe_damping`` [N·m·s/rad],
-    shape (n,): the local damping of the ``waiting`` and ``safe`` states; ``safe_after`` [cycles].
-    ``security``: how packets are authenticated; ``session``: this process's session id (random u64).
+    ``safe_damping`` [N·m·s/rad], shape (n,): the local damping of the ``waiting`` and ``safe``
+    states; ``safe_after`` [cycles].
+    ``security``: how packets are authenticated; ``session``: this process's session id (random u64);
+    ``config``: the digest of what the cloud must share with it (common/shared_config.py).
     ``events`` lists every safe-mode entry and exit and every new session with its cycle.
     """
 
-    def __init__(self, *, n_dof: int, ts_s: float, port: PassivityPort | WavePort, damping: np.ndarray,
-                 eta: float, security: Security, session: int, safe_damping: np.ndarray | float = 5.0,
-                 safe_after: int = 20, wave_b: np.ndarray | None = None) -> None:
+    def __init__(self, *, n_dof: int, ts_s: float, side: RobotSide, security: Security, session: int,
+                 config: bytes, safe_damping: np.ndarray | float = 5.0, safe_after: int = 20) -> None:
         self.n = n_dof
         self.ts = ts_s
-        self.port = port
-        self.wave = isinstance(port, WavePort)
-        if self.wave:
-            if wave_b is None:
-                raise LocalError("a wave port needs wave_b [N·m·s/rad], shape (n,)")
-            self.b = np.asarray(wave_b, dtype=float).reshape(n_dof)
-            self.sqrt2b = np.sqrt(2.0 * self.b)
-        self.wave_v = np.zeros(n_dof)  # the last received wave (wave scheme)
-        self.shortage_weights = eta * ts_s * np.asarray(damping, dtype=float).reshape(n_dof)
+        self.side = side
+        self.port = side.port
         self.safe_damping = np.broadcast_to(np.asarray(safe_damping, dtype=float), (n_dof,)).copy()
         self.safe_after = safe_after
-        self.envelope = Envelope(ROLE_ROBOT, security, session, max_payload=max_payload(n_dof))
+        self.envelope = Envelope(ROLE_ROBOT, security, session, max_payload=max_payload(MAX_DOF), config=config)
         self.rx = Receiver(n_dof, CommandPacket, self.envelope, require_ack=True)
         self.cloud_session = 0  # the cloud session the port's energies belong to
-        self.tau_d = np.zeros(n_dof)  # the commanded torque before the PC [N·m]; zero before the first
-        self.state = "waiting"
+        self.machine: StateMachine[RobotState, RobotEvent] = StateMachine(TRANSITIONS, RobotState.WAITING)
         self.cycle = 0
         self.session_cycle = -1  # the cycle of the first command
         self.since_fresh = 0  # cycles since the last fresh command
@@ -94,15 +105,23 @@ class RobotCore:
     @classmethod
     def from_scenario(cls, scenario: Scenario, damping: np.ndarray, security: Security,
                       session: int) -> "RobotCore":
-        t = scenario.tdpa
-        port = build_port(t, "impedance", scenario.scenario.ts_s)
+        """``damping``: the robot's viscous joint damping D [N·m·s/rad], shape (n,)."""
+        t, ts, n = scenario.tdpa, scenario.scenario.ts_s, len(damping)
         r = scenario.robot
-        if len(r.safe_damping_nms) not in (1, len(damping)):
-            raise ConfigError(f"robot.safe_damping_nms needs 1 or {len(damping)} values, got {len(r.safe_damping_nms)}")
-        return cls(n_dof=len(damping), ts_s=scenario.scenario.ts_s, port=port, damping=damping,
-                   eta=t.eta if t.shortage else 0.0, security=security, session=session,
-                   safe_damping=np.asarray(r.safe_damping_nms), safe_after=r.safe_after_cycles,
-                   wave_b=t.wave_impedance(len(damping)) if t.scheme == "wave" else None)
+        if len(r.safe_damping_nms) not in (1, n):
+            raise ConfigError(f"robot.safe_damping_nms needs 1 or {n} values, got {len(r.safe_damping_nms)}")
+        return cls(n_dof=n, ts_s=ts, side=SCHEMES[t.scheme].robot(t, n, ts, damping), security=security,
+                   session=session, config=SharedConfig.of(scenario, n).digest(),
+                   safe_damping=np.asarray(r.safe_damping_nms), safe_after=r.safe_after_cycles)
+
+    @property
+    def state(self) -> RobotState:
+        return self.machine.state
+
+    @property
+    def tau_d(self) -> np.ndarray:
+        """The command before the PC [N·m], shape (n,); zero before the first."""
+        return self.side.tau_d
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray,
              tau_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> RobotStep:
@@ -112,45 +131,31 @@ class RobotCore:
         (:meth:`robot_node.plant.MujocoPlant.torque_bounds`). The energy scheme's observer then books
         the command clipped to them, and its PC stays within them."""
         pkt = self.rx.take(inbox)
-        port = self.port
         if pkt is not None:
             if self.rx.peer_session != self.cloud_session:
                 self._new_session()
-            if self.state != "active":
-                self._activate()
+            left = self.machine.fire(RobotEvent.COMMAND)
+            if left is RobotState.WAITING:
+                self.session_cycle = self.cycle
+            elif left is RobotState.SAFE:
+                entered = next(e["cycle"] for e in reversed(self.events) if e["event"] == "enter")
+                self.events.append({"event": "exit", "cycle": self.cycle, "duration_cycles": self.cycle - entered})
             self.since_fresh = 0
             self.fresh_cycles += 1
-            if self.wave:
-                self.wave_v = pkt.tau
-            else:
-                self.tau_d = pkt.tau
+            self.side.receive(pkt.tau, pkt.e_in)
             self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
             self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
-            port.receive_peer_energy(pkt.e_in)
-        elif self.state == "active":
+        elif self.machine.state is RobotState.ACTIVE:
             self.since_fresh += 1
             if self.since_fresh >= self.safe_after:
-                self.state = "safe"
+                self.machine.fire(RobotEvent.SILENCE)
                 self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.since_fresh})
-        flow = dq
-        if self.state == "active" and self.wave:
-            v = port.draw(self.wave_v)
-            self.tau_d = -self.b * dq - self.sqrt2b * self.wave_v
-            tau_r = -self.b * dq - self.sqrt2b * v
-            flow = self.sqrt2b * dq + v
-            port.send(flow)
-        elif self.state == "active":
-            port.add_shortage((self.shortage_weights * dq).dot(dq))
-            if tau_bounds is None:
-                tau_r = -port.step(dq, -self.tau_d)
-            else:
-                lo, hi = tau_bounds
-                tau_r = -port.step(dq, -np.minimum(np.maximum(self.tau_d, lo), hi), bounds=(-hi, -lo))
+        if self.machine.state is RobotState.ACTIVE:
+            tau_r, flow = self.side.step(dq, tau_bounds)
         else:
             tau_r = -self.safe_damping * dq
-            if self.wave:
-                flow = np.zeros(self.n)
-        out = self.envelope.seal(encode(StatePacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, port.e_in,
+            flow = self.side.idle(dq)
+        out = self.envelope.seal(encode(StatePacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, self.port.e_in,
                                                     flow, q)), seq=self.seq, peer=self.cloud_session)
         self.seq += 1
         self.cycle += 1
@@ -162,22 +167,14 @@ class RobotCore:
             self.events.append({"event": "new session", "cycle": self.cycle,
                                 "cloud_session": f"{self.rx.peer_session:016x}"})
         self.cloud_session = self.rx.peer_session
-        self.port.new_session()
-
-    def _activate(self) -> None:
-        if self.state == "waiting":
-            self.session_cycle = self.cycle
-        else:
-            entered = next(e["cycle"] for e in reversed(self.events) if e["event"] == "enter")
-            self.events.append({"event": "exit", "cycle": self.cycle, "duration_cycles": self.cycle - entered})
-        self.state = "active"
+        self.side.new_session()
 
     def safe_mode_summary(self) -> dict:
         """``safe_mode`` figures of a summary: entries, exits, the largest entry latency [cycles], events."""
         entries = [e for e in self.events if e["event"] == "enter"]
         return {"entered": len(entries), "exited": sum(e["event"] == "exit" for e in self.events),
                 "max_latency_cycles": max((e["latency_cycles"] for e in entries), default=0),
-                "in_safe_mode_at_end": self.state == "safe", "events": self.events}
+                "in_safe_mode_at_end": self.state is RobotState.SAFE, "events": self.events}
 
     def command_success_rate(self) -> float:
         """Share of the session's cycles that received a fresh command (libfranka's success rate)."""

@@ -19,7 +19,7 @@ import numpy as np
 from common.config import Scenario
 from common.envelope import Security, new_session_id
 from common.node_report import (begin_loop, identity, packets, port_figures, rtt_ms, success_rate,
-                                 write_outputs)
+                                 tell_mismatch, write_outputs)
 from common.runlog import RunLog
 from common.realtime import leave_loop
 from common.scheduler import FixedRateScheduler
@@ -74,6 +74,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     ident = identity("robot", scenario, security, session_id)
     status = StatusFile(out / STATUS_NAME)
     stream, realtime = begin_loop(out, log, ident, sched, rt_priority, cpu)
+    told = False  # what differs from a misconfigured peer, said once on stderr
     t0 = None
     k = 0
     try:
@@ -113,6 +114,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 log.steps = k + 1
             sched.done()
             stream.due()  # in the slack before the next deadline
+            told = tell_mismatch("robot", core.rx, told)
             if status.due(now):  # once a second of the host clock, in the slack too
                 status.write(now, _status(status, core, x_r, (now - t0) * 1e-9, rtts, n_rtt, k + 1))
             k += 1

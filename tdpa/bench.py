@@ -429,7 +429,8 @@ def auth_bench(*, packets: int, out: Path, repeat: int = 7) -> str:
     """Per-packet cost of sealing and opening an FR3 state packet in each security mode [us], the
     median of ``repeat`` timings of ``packets`` packets each, with the codec's encode+decode (what
     every packet costs anyway) timed in the same run as the baseline."""
-    from common.codec import Decoder, StatePacket, encode, max_payload
+    from common.codec import MAX_DOF, Decoder, StatePacket, encode, max_payload
+    from common.shared_config import SharedConfig
     from common.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security, lockstep_security
 
     key = lockstep_security(0).key
@@ -452,8 +453,9 @@ def auth_bench(*, packets: int, out: Path, repeat: int = 7) -> str:
              f"  codec encode + decode (baseline): {codec_us:.2f} us"]
     for mode in ("insecure", "mac", "encrypt"):
         sec = Security(mode, None if mode == "insecure" else key)
-        robot = Envelope(ROLE_ROBOT, sec, 0xAA, max_payload=max_payload(7))
-        cloud = Envelope(ROLE_CLOUD, sec, 0xBB, max_payload=max_payload(7))
+        config = SharedConfig.of(load_scenario("fr3-circle"), 7).digest()
+        robot = Envelope(ROLE_ROBOT, sec, 0xAA, max_payload=max_payload(MAX_DOF), config=config)
+        cloud = Envelope(ROLE_CLOUD, sec, 0xBB, max_payload=max_payload(MAX_DOF), config=config)
         sealed = robot.seal(payload, seq=1, peer=0xBB)
         seal_us = timed(lambda seq: robot.seal(payload, seq=seq, peer=0xBB))
         open_us = timed(lambda seq: cloud.open(sealed))

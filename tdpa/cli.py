@@ -8,7 +8,7 @@ import sys
 import click
 
 from common.config import VARIANTS, load_scenario, preset_names
-from common.errors import ConfigError, TdpaError
+from common.errors import ConfigError, EnvironmentFailure, TdpaError
 
 
 class _Group(click.Group):
@@ -49,8 +49,10 @@ def main() -> None:
     """tdpa-cloud: a 1 kHz torque controller in the cloud, kept passive over a lossy, delayed network."""
 
 
-def _variants(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> list[str]:
-    chosen = [v.strip() for item in value for v in item.split(",") if v.strip()] or ["modified"]
+def _variants(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]) -> list[str | None]:
+    chosen = [v.strip() for item in value for v in item.split(",") if v.strip()]
+    if not chosen:
+        return [None]  # none given: the file's own [tdpa] switches hold (load_scenario)
     for v in chosen:
         if v not in VARIANTS:
             raise click.BadParameter(f"'{v}' is not one of {', '.join(VARIANTS)}")
@@ -66,13 +68,16 @@ Examples:
 @click.argument("scenario")
 @click.option("--variant", "variants", multiple=True, callback=_variants, metavar="|".join(VARIANTS),
               help="no-tdpa: no PO/PC; baseline: TDPA without the paper's modifications; modified: with "
-                   "drift compensation and shortage augmentation (default). Repeat or comma-separate to compare.")
+                   "drift compensation and shortage augmentation. Each sets its [tdpa] switches over the file's; "
+                   "default: the file's own (its `variant` fills the ones it leaves out; the presets: modified). "
+                   "Repeat or comma-separate to compare.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override any config key (TOML value), e.g. netem.up.loss_pct=3. Repeatable.")
 @click.option("--seed", type=int, default=None, help="Seed of the channel models (default: the scenario's).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/SCENARIO/VARIANT-seedN); with several variants, one subfolder each.")
-def sim(scenario: str, variants: list[str], overrides: tuple[str, ...], seed: int | None, out: Path | None) -> None:
+def sim(scenario: str, variants: list[str | None], overrides: tuple[str, ...], seed: int | None,
+        out: Path | None) -> None:
     """Run SCENARIO (a TOML file or a bundled preset) in deterministic lockstep simulation.
 
     Writes OUT/summary.json and OUT/log.npz (open with numpy.load) and prints one line per run.
@@ -83,11 +88,12 @@ def sim(scenario: str, variants: list[str], overrides: tuple[str, ...], seed: in
 
     scenarios = [load_scenario(scenario, variant=v, overrides=list(overrides), seed=seed) for v in variants]
     summaries = []
-    for sc in scenarios:
+    for asked, sc in zip(variants, scenarios):
+        name = asked or sc.variant  # the one asked for: two asked may both run as "custom"
         if out is None:
-            folder = Path("runs") / sc.scenario.name / f"{sc.variant}-seed{sc.scenario.seed}"
+            folder = Path("runs") / sc.scenario.name / f"{name}-seed{sc.scenario.seed}"
         else:
-            folder = out / sc.variant if len(scenarios) > 1 else out
+            folder = out / name if len(scenarios) > 1 else out
         result = simulate(sc, out_dir=folder)
         summaries.append(result.summary)
         click.echo(f"{one_line(result.summary)} -> {folder / 'summary.json'}")
@@ -469,7 +475,7 @@ def netem_set(control: str, up: str | None, down: str | None) -> None:
         try:
             reply = json.loads(sock.recv(65535))
         except (TimeoutError, OSError):
-            raise ConfigError(f"no shim answered on {control} within 2 s") from None
+            raise EnvironmentFailure(f"no shim answered on {control} within 2 s") from None
     if not reply.get("ok"):
         raise ConfigError(f"the shim refused: {reply.get('error')}")
     click.echo(f"netem: now up '{reply['specs'].get('up', '')}', down '{reply['specs'].get('down', '')}'")
@@ -565,7 +571,7 @@ def _tc_root(dry_run: bool) -> str:
     if dry_run:
         click.echo(f"# netem not usable here ({what}); commands for a prio root:", err=True)
         return "prio"
-    raise ConfigError(f"tc backend unavailable: {what}")
+    raise EnvironmentFailure(f"tc backend unavailable: {what}")
 
 
 def _tc_run(cmds: list[list[str]], dry_run: bool) -> None:

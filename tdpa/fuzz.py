@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from common.codec import max_payload
+from common.codec import MAX_DOF, max_payload
 from common.envelope import FLAG_ENCRYPT, FLAG_MAC, HEADER_BYTES, MAX_UDP_PAYLOAD, TAG_BYTES, VERSION
-from common.errors import LocalError
+from common.errors import EnvironmentFailure
 
 # category -> the reason the receiving node gives (common.receiver.REASONS)
 CATEGORIES: dict[str, str] = {
@@ -47,7 +47,6 @@ SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's st
 REPLAY_AGE_S = 0.1  # replay captures this old: their originals are queued at their first hop
 REPLAY_MAX_AGE_S = 1.0  # and no older: far inside the receivers' replay window (4096 packets, 4 s)
 CONTROL_CATEGORY = "control_garbage"  # random bytes or absurd JSON at the shim's control port
-N_DOF = 7  # fr3
 
 
 class HostileFactory:
@@ -133,7 +132,8 @@ class LoopbackSniffer:
         try:
             self.sock = socket.socket(socket.AF_PACKET, socket.SOCK_RAW, socket.htons(0x0800))
         except (PermissionError, AttributeError, OSError) as exc:
-            raise LocalError(f"capturing genuine packets needs AF_PACKET and CAP_NET_RAW (root): {exc}") from None
+            raise EnvironmentFailure(f"capturing genuine packets needs AF_PACKET and CAP_NET_RAW (root): "
+                                     f"{exc}") from None
         code = _udp_source_filter(sources)
         self._filter = ctypes.create_string_buffer(code)  # must outlive the setsockopt
         fprog = struct.pack("HL", len(code) // 8, ctypes.addressof(self._filter))
@@ -227,7 +227,7 @@ def attack(base: int, *, packets: int, seconds: float, seed: int = 0, shim: bool
     ``base``. Back-pressure: while the target sockets hold more than :data:`BACKLOG_BYTES` unread
     (a node or the machine stalled), it waits, so no datagram is lost at a full buffer."""
     rng = np.random.default_rng(seed)
-    factory = HostileFactory(rng, HEADER_BYTES + max_payload(N_DOF) + TAG_BYTES)
+    factory = HostileFactory(rng, HEADER_BYTES + max_payload(MAX_DOF) + TAG_BYTES)  # what the nodes admit
     # target port -> (the node that counts it, the sender of the genuine packets that go there, the
     # sender of those of the other direction): the robot sends states from base, the cloud commands
     # from base + 1
@@ -290,7 +290,7 @@ def _wait_ready(folder: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -
             if proc.poll() is None:
                 proc.kill()  # stuck: its stderr ends only when it does
             _, err = proc.communicate()
-            raise LocalError(f"tdpa run did not start: {(err or '').strip()[-500:]}")
+            raise EnvironmentFailure(f"tdpa run did not start: {(err or '').strip()[-500:]}")
         time.sleep(0.02)
 
 
@@ -307,7 +307,7 @@ def _wait_read(ports: list[int], settle_s: float = 0.3, timeout_s: float = 60.0)
     deadline = time.monotonic() + timeout_s
     while socket_queues(ports)[0] > SETTLED_BYTES:
         if time.monotonic() > deadline:
-            raise LocalError(f"the sockets at {ports} were never read down to {SETTLED_BYTES} bytes")
+            raise EnvironmentFailure(f"the sockets at {ports} were never read down to {SETTLED_BYTES} bytes")
         time.sleep(0.005)
     time.sleep(settle_s)
 
@@ -349,7 +349,7 @@ def fuzz_run(out: Path, *, base: int, duration: float, packets: int, netem: str 
         finally:
             _, err = proc.communicate(timeout=duration + ATTACK_GRACE_S + 120)
         if proc.returncode != 0:
-            raise LocalError(f"tdpa run failed ({proc.returncode}): {err.strip()[-500:]}")
+            raise EnvironmentFailure(f"tdpa run failed ({proc.returncode}): {err.strip()[-500:]}")
         runs[label] = _read(folder)
     counted = {"robot": runs["attacked"]["robot"]["packets"], "cloud": runs["attacked"]["cloud"]["packets"],
                "netem": runs["attacked"].get("netem", {})}

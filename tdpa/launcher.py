@@ -26,7 +26,7 @@ from typing import Any, TextIO
 
 from common.config import Scenario
 from common.envelope import Security
-from common.errors import ConfigError, LocalError
+from common.errors import EnvironmentFailure
 from common.keyfile import generate_key, write_key
 from common.node_report import NO_CLEAN_EXIT
 from common.summary import write_summary
@@ -106,7 +106,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
     if use_tc:
         ok, what, tc_root = detect_support()
         if not ok:
-            raise ConfigError(f"--delay-backend tc: {what}")
+            raise EnvironmentFailure(f"--delay-backend tc: {what}")
     temp_key = None
     if insecure:
         security_args = ["--insecure"]
@@ -146,8 +146,8 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
                         if p.poll() is None:
                             p.send_signal(signal.SIGTERM)
                         p.wait(timeout=30)
-                    raise LocalError(f"{failed[0]} failed to start (exit code {procs[failed[0]].returncode}): "
-                                     f"{_last_line(out / f'{failed[0]}.stderr')}")
+                    raise EnvironmentFailure(f"{failed[0]} failed to start (exit code {procs[failed[0]].returncode}): "
+                                             f"{_last_line(out / f'{failed[0]}.stderr')}")
             (out / name / "ready").unlink(missing_ok=True)
             with (out / f"{name}.stderr").open("wb") as err:
                 procs[name] = subprocess.Popen(cmds[name], stdout=subprocess.DEVNULL, stderr=err,
@@ -173,7 +173,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
         mark_unclean_exit(out / name / "summary.json", code)
     if any(not (out / name / "summary.json").is_file() for name in procs):
         errors = {n: (out / f"{n}.stderr").read_text(errors="replace")[-2000:] for n in procs}
-        raise LocalError(f"a node wrote no summary (exit codes {codes}); stderr tails: {errors}")
+        raise EnvironmentFailure(f"a node wrote no summary (exit codes {codes}); stderr tails: {errors}")
     ref = scenario.reference
     merged = merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
                             surface_z=ref.center[2] if ref.kind == "circle" else None)

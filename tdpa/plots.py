@@ -54,13 +54,24 @@ def mse_vs_rtt(rows: list[dict[str, Any]], path: Path, title: str = "") -> Path:
     return path
 
 
+def _sim_summary(path: Path) -> dict[str, Any]:
+    """A ``tdpa sim`` summary.json, or a ConfigError naming the file."""
+    try:
+        s = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError:  # not UTF-8 or not JSON
+        raise ConfigError(f"{path}: not valid JSON") from None
+    if not isinstance(s, dict) or not {"scenario", "variant"} <= set(s):
+        raise ConfigError(f"{path}: not a `tdpa sim` summary (needs scenario and variant)")
+    return s
+
+
 def run_figure(run_dirs: list[Path], path: Path) -> Path:
     """Fig. 8: per run (a column), the paths in the table plane, the height above the table, alpha and beta."""
     runs = []
     for d in run_dirs:
         if not (d / "log.npz").is_file() or not (d / "summary.json").is_file():
             raise ConfigError(f"{d}: not a run folder (needs log.npz and summary.json from `tdpa sim`)")
-        runs.append((load(d / "log.npz"), json.loads((d / "summary.json").read_text(encoding="utf-8"))))
+        runs.append((load(d / "log.npz"), _sim_summary(d / "summary.json")))
     fig, axes = plt.subplots(4, len(runs), figsize=(5.2 * len(runs), 11), squeeze=False)
     for col, (log, s) in enumerate(runs):
         ref = s.get("config", {}).get("reference", {})

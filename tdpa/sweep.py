@@ -9,12 +9,14 @@ uplink loss. Rows carry the run's summary figures; ``rtt_ms`` of a preset is its
 from __future__ import annotations
 
 import csv
+import json
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from common.config import load_scenario
+from common.config import LinkSection, load_scenario
+from common.errors import ConfigError
 from common.summary import write_summary
 
 COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_error_m", "final_error_m",
@@ -56,15 +58,22 @@ def preset_rtt_ms(preset: str) -> float:
 
 
 def preset_overrides(scenario: str, preset: str, base: tuple[str, ...] = ()) -> list[str]:
-    """``--set`` overrides that put ``preset`` on both links, with the scenario's uplink loss."""
-    loss = load_scenario(scenario, overrides=list(base)).netem.up.loss_pct
-    spec = f"preset {preset}" + (f" loss {loss:g}%" if loss else "")
-    return [f"netem.{d}.spec='{spec}'" for d in ("up", "down")]
+    """``--set`` overrides that put ``preset`` on both links, with the scenario's uplink loss; the links'
+    fields go back to their defaults first, as a link takes a spec or fields, not both."""
+    netem = load_scenario(scenario, overrides=list(base)).netem
+    spec = f"preset {preset}" + (f" loss {netem.up.loss_pct:g}%" if netem.up.loss_pct else "")
+    default = LinkSection()
+    resets = [f"netem.{d}.{k}={json.dumps(getattr(default, k))}" for d in ("up", "down")
+              for k in getattr(netem, d).given_fields()]  # json's forms of these defaults are TOML too
+    return [*resets, *(f"netem.{d}.spec='{spec}'" for d in ("up", "down"))]
 
 
 def network_overrides(scenario: str, rtt_ms: float, base: tuple[str, ...] = ()) -> list[str]:
     """``--set`` overrides that put ``rtt_ms`` on the link, split evenly, with the scenario's relative jitter."""
     sc = load_scenario(scenario, overrides=list(base))
+    if sc.netem.up.spec or sc.netem.down.spec:
+        raise ConfigError(f"{scenario}: an RTT sets the links' delay_ms, but they are tc-netem specs; "
+                          "sweep them with --presets, or give the links as fields")
     up = sc.netem.up
     ratio = up.jitter_ms / up.delay_ms if up.delay_ms > 0 else 0.0
     one_way = rtt_ms / 2.0
@@ -84,7 +93,7 @@ def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
     s = simulate(sc, out_dir=out).summary
     steps = max(s["steps"], 1)
     row = {k: s.get(k) for k in COLUMNS}
-    row.update(network=spec.network, rtt_ms=spec.rtt_ms, variant=spec.variant, scheme=sc.tdpa.scheme, seed=spec.seed,
+    row.update(network=spec.network, rtt_ms=spec.rtt_ms, variant=sc.variant, scheme=sc.tdpa.scheme, seed=spec.seed,
                pc_robot_active_frac=s["pc_active_steps"]["robot"] / steps,
                pc_cloud_active_frac=s["pc_active_steps"]["cloud"] / steps)
     return row
@@ -106,8 +115,9 @@ def sweep(specs: list[RunSpec], *, jobs: int, runs_dir: Path | None = None,
                 rows.append(fut.result())
                 if on_done:
                     on_done(rows[-1])
-    order = {v: i for i, v in enumerate(dict.fromkeys(s.variant for s in specs))}
-    return sorted(rows, key=lambda r: (r["rtt_ms"], r["network"], r["scheme"], order[r["variant"]], r["seed"]))
+    order = {v: i for i, v in enumerate(dict.fromkeys(s.variant for s in specs))}  # a row's may be "custom"
+    return sorted(rows, key=lambda r: (r["rtt_ms"], r["network"], r["scheme"], order.get(r["variant"], len(order)),
+                                       r["seed"]))
 
 
 def write_rows(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> list[Path]:

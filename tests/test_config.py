@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from common.config import (VARIANTS, VARIANT_SETTINGS, load_scenario, parse_override, preset_names)
@@ -95,3 +97,77 @@ def test_named_choices_match_their_registries() -> None:
     from common.config import CONTROLLERS
 
     assert set(CONTROLLERS) == set(REGISTRY)
+
+
+def _copy_of_planar(tmp_path, tdpa: str = "", top: str = "") -> str:
+    """planar-fig5 as a file of its own, with ``tdpa`` lines added to its [tdpa] and ``top`` before the tables."""
+    from common.config import presets_dir
+
+    text = (presets_dir() / "planar-fig5.toml").read_text(encoding="utf-8")
+    assert text.count("[tdpa]\n") == 1 and "shortage" not in text and "drift_compensation" not in text
+    f = tmp_path / "copy.toml"
+    f.write_text(top + text.replace("[tdpa]\n", f"[tdpa]\n{tdpa}"), encoding="utf-8")
+    return str(f)
+
+
+def test_a_files_switches_hold_unless_a_variant_is_given(tmp_path) -> None:
+    path = _copy_of_planar(tmp_path, "shortage = false\n")
+    sc = load_scenario(path)
+    assert (sc.tdpa.enabled, sc.tdpa.drift_compensation, sc.tdpa.shortage) == (True, True, False)
+    assert sc.variant == "custom"  # matches no variant
+    both_off = load_scenario(_copy_of_planar(tmp_path, "shortage = false\ndrift_compensation = false\n"))
+    assert (both_off.tdpa.shortage, both_off.tdpa.drift_compensation, both_off.variant) == (False, False, "baseline")
+    sc = load_scenario(path, variant="modified")
+    assert sc.tdpa.shortage and sc.variant == "modified"
+    assert load_scenario(path, overrides=["variant=modified"]).tdpa.shortage  # --set variant=X is --variant X
+    assert load_scenario(path, variant="modified", overrides=["tdpa.shortage=false"]).variant == "custom"
+
+
+def test_a_files_own_variant_fills_only_what_its_tdpa_leaves_out(tmp_path) -> None:
+    sc = load_scenario(_copy_of_planar(tmp_path, "shortage = true\n", top='variant = "baseline"\n'))
+    assert (sc.tdpa.enabled, sc.tdpa.drift_compensation, sc.tdpa.shortage) == (True, False, True)
+    assert sc.variant == "custom"
+    assert load_scenario(_copy_of_planar(tmp_path, top='variant = "no-tdpa"\n')).variant == "no-tdpa"
+    assert load_scenario(_copy_of_planar(tmp_path)).variant == "modified"  # no variant: the [tdpa] defaults
+    with pytest.raises(ConfigError, match="variant = 'basline' is not valid.*did you mean 'baseline'"):
+        load_scenario(_copy_of_planar(tmp_path, top='variant = "basline"\n'))
+
+
+def test_custom_is_reported_never_chosen() -> None:
+    with pytest.raises(ConfigError, match="choose one of: no-tdpa, baseline, modified"):
+        load_scenario("planar-fig5", variant="custom")
+    with pytest.raises(ConfigError, match="choose one of: no-tdpa, baseline, modified"):
+        load_scenario("planar-fig5", overrides=["variant=custom"])
+
+
+def test_variant_follows_the_switches_however_the_scenario_is_made() -> None:
+    import dataclasses
+
+    sc = load_scenario("planar-fig5", variant="baseline")
+    assert dataclasses.replace(sc, tdpa=dataclasses.replace(sc.tdpa, enabled=False)).variant == "no-tdpa"
+    assert dataclasses.replace(sc, tdpa=dataclasses.replace(sc.tdpa, shortage=True)).variant == "custom"
+
+
+def test_a_spec_with_fields_in_one_link_is_refused_naming_both(tmp_path) -> None:
+    f = tmp_path / "mixed.toml"
+    f.write_text("[netem.up]\nspec = 'delay 40ms'\nloss_pct = 3.0\njitter_ms = 0.0\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"netem\.up\.spec: give spec or fields \(loss_pct\), not both"):
+        load_scenario(str(f))  # jitter_ms at its default is not "given"
+    with pytest.raises(ConfigError, match=r"netem\.down\.spec: give spec or fields \(delay_ms\), not both"):
+        load_scenario("planar-fig5", overrides=["netem.down.spec='loss 3%'"])
+    # the whole table in place of the preset's: the spec alone
+    down = load_scenario("planar-fig5", overrides=["netem.down={spec = 'loss 3%'}"]).netem.down
+    assert (down.spec, down.delay_ms) == ("loss 3%", 0.0)
+
+
+def test_sim_of_a_file_reports_custom(runner, tmp_path) -> None:
+    from tdpa.cli import main
+
+    path = _copy_of_planar(tmp_path, "shortage = false\n")
+    res = runner.invoke(main, ["sim", path, "--set", "scenario.duration_s=0.2", "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0, res.output
+    assert "planar-fig5 [custom] seed 0" in res.output
+    assert json.loads((tmp_path / "out" / "summary.json").read_text())["variant"] == "custom"
+    res = runner.invoke(main, ["sim", path, "--variant", "modified", "--set", "scenario.duration_s=0.2",
+                               "--out", str(tmp_path / "out")])
+    assert res.exit_code == 0 and "planar-fig5 [modified] seed 0" in res.output

@@ -8,6 +8,8 @@ import pytest
 
 from cloud_node.core import CloudCore
 from common.codec import CommandPacket, StatePacket, encode, max_payload
+from common.config import load_scenario
+from common.shared_config import SharedConfig
 from common.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security
 from robot_node.core import RobotCore
 
@@ -15,6 +17,8 @@ Z = np.zeros(2)
 SEC = Security("mac", bytes(range(32)))
 ROBOT, CLOUD = 0x1111, 0x2222  # the session ids of the cores under test
 
+
+CONFIG = SharedConfig.of(load_scenario("planar-fig5"), 2).digest()  # what the cores of the planar fixture share
 
 def _robot(planar, session: int = ROBOT) -> RobotCore:
     return RobotCore.from_scenario(planar, np.array([0.5, 0.5]), SEC, session)
@@ -27,20 +31,20 @@ def _cloud(planar, session: int = CLOUD) -> CloudCore:
 def _cmd(seq: int, tau, e_in: float = 0.0, *, cloud: int = CLOUD, to: int = ROBOT, sec: Security = SEC) -> bytes:
     """A command as a cloud process with session ``cloud`` sends it to robot session ``to``."""
     payload = encode(CommandPacket(seq, seq * 1000, -1, -1, e_in, np.asarray(tau, dtype=float)))
-    return Envelope(ROLE_CLOUD, sec, cloud, max_payload=max_payload(2)).seal(payload, seq=seq, peer=to)
+    return Envelope(ROLE_CLOUD, sec, cloud, max_payload=max_payload(2), config=CONFIG).seal(payload, seq=seq, peer=to)
 
 
 def _state(seq: int, q, dq, e_in: float = 0.0, *, robot: int = ROBOT, to: int = 0) -> bytes:
     """A state as a robot process with session ``robot`` sends it, in session with cloud ``to``."""
     payload = encode(StatePacket(seq, seq * 1000, -1, -1, e_in, np.asarray(dq, float), np.asarray(q, float)))
-    return Envelope(ROLE_ROBOT, SEC, robot, max_payload=max_payload(2)).seal(payload, seq=seq, peer=to)
+    return Envelope(ROLE_ROBOT, SEC, robot, max_payload=max_payload(2), config=CONFIG).seal(payload, seq=seq, peer=to)
 
 
 def _open(data: bytes, role: int, session: int):
     """What the peer reads out of a core's datagram: (frame, decoded packet)."""
     from common.codec import Decoder
 
-    frame = Envelope(role, SEC, session, max_payload=max_payload(2)).open(data)
+    frame = Envelope(role, SEC, session, max_payload=max_payload(2), config=CONFIG).open(data)
     return frame, Decoder(2).decode(frame.payload)
 
 
@@ -103,7 +107,7 @@ def test_robot_drops_hostile_datagrams_under_their_reason(planar, datagram: byte
 def test_an_authenticated_but_wrong_kind_of_payload_is_malformed(planar) -> None:
     robot = _robot(planar)
     payload = encode(StatePacket(0, 0, -1, -1, 0.0, Z, Z))
-    datagram = Envelope(ROLE_CLOUD, SEC, CLOUD, max_payload=max_payload(2)).seal(payload, seq=0, peer=ROBOT)
+    datagram = Envelope(ROLE_CLOUD, SEC, CLOUD, max_payload=max_payload(2), config=CONFIG).seal(payload, seq=0, peer=ROBOT)
     robot.step(now_ns=0, inbox=[datagram], q=Z, dq=Z)
     assert robot.rx.counters.malformed == 1 and "expected a CommandPacket" in robot.rx.last_error
 

@@ -13,6 +13,9 @@ from common.envelope import HEADER_BYTES, ROLE_CLOUD, ROLE_ROBOT, Envelope, Fram
 from common.errors import ConfigError
 from common.keyfile import generate_key, read_key, security_from_options, write_key
 from common.replay_window import ReplayWindow
+from common.shared_config import DIGEST_BYTES
+
+CONFIG = bytes(range(DIGEST_BYTES))  # any configuration digest both ends share
 
 KEY = bytes(range(32))
 MODES = [Security("mac", KEY), Security("encrypt", KEY), Security("insecure")]
@@ -20,8 +23,8 @@ PAYLOAD = encode(StatePacket(7, 123, -1, -1, 0.5, np.arange(7.0), np.ones(7)))
 
 
 def _pair(sec: Security) -> tuple[Envelope, Envelope]:
-    return (Envelope(ROLE_ROBOT, sec, 0xAA, max_payload=max_payload(7)),
-            Envelope(ROLE_CLOUD, sec, 0xBB, max_payload=max_payload(7)))
+    return (Envelope(ROLE_ROBOT, sec, 0xAA, max_payload=max_payload(7), config=CONFIG),
+            Envelope(ROLE_CLOUD, sec, 0xBB, max_payload=max_payload(7), config=CONFIG))
 
 
 @pytest.mark.parametrize("sec", MODES, ids=lambda s: s.mode)
@@ -29,7 +32,7 @@ def test_seal_then_open_round_trips(sec: Security) -> None:
     robot, cloud = _pair(sec)
     data = robot.seal(PAYLOAD, seq=7, peer=0xBB)
     assert len(data) <= robot.max_datagram
-    assert cloud.open(data) == Frame(0xAA, 0xBB, 7, PAYLOAD)
+    assert cloud.open(data) == Frame(0xAA, 0xBB, 7, PAYLOAD, CONFIG)
     if sec.mode == "encrypt":
         assert PAYLOAD not in data  # the codec bytes do not travel in clear
 
@@ -65,7 +68,7 @@ def test_each_header_check_names_its_reason() -> None:
     assert cloud.open(_pair(MODES[2])[0].seal(PAYLOAD, seq=1, peer=0)) == "unauthenticated"
     assert cloud.open(_pair(MODES[1])[0].seal(PAYLOAD, seq=1, peer=0)) == "mode_mismatch"
     assert _pair(MODES[2])[1].open(good) == "mode_mismatch"
-    other_key = Envelope(ROLE_ROBOT, Security("mac", bytes(32)), 0xAA, max_payload=max_payload(7))
+    other_key = Envelope(ROLE_ROBOT, Security("mac", bytes(32)), 0xAA, max_payload=max_payload(7), config=CONFIG)
     assert cloud.open(other_key.seal(PAYLOAD, seq=1, peer=0xBB)) == "forged"
 
 

@@ -7,24 +7,27 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from common.codec import StatePacket, encode, max_payload
+from common.codec import MAX_DOF, StatePacket, encode, max_payload
 from common.envelope import ROLE_CLOUD, ROLE_ROBOT, TAG_BYTES, HEADER_BYTES, Envelope, Security
-from common.errors import LocalError
+from common.errors import EnvironmentFailure
 from common.config import load_scenario
 from common.receiver import REASONS
+from common.shared_config import DIGEST_BYTES
 from netem.spec import build_link
 from tdpa.fuzz import CATEGORIES, HostileFactory, LoopbackSniffer, fuzz_run
 from tdpa.lockstep import simulate
+
+CONFIG = bytes(range(DIGEST_BYTES))  # any configuration digest both ends share
 
 SEC = Security("mac", bytes(range(32)))
 
 
 def test_every_category_is_dropped_under_its_reason() -> None:
-    robot = Envelope(ROLE_ROBOT, SEC, 5, max_payload=max_payload(7))
-    cloud = Envelope(ROLE_CLOUD, SEC, 6, max_payload=max_payload(7))
+    robot = Envelope(ROLE_ROBOT, SEC, 5, max_payload=max_payload(MAX_DOF), config=CONFIG)
+    cloud = Envelope(ROLE_CLOUD, SEC, 6, max_payload=max_payload(MAX_DOF), config=CONFIG)
     state = robot.seal(encode(StatePacket(3, 0, -1, -1, 0.0, np.zeros(7), np.zeros(7))), seq=3, peer=6)
     command_like = cloud.seal(b"x" * 40, seq=1, peer=5)
-    factory = HostileFactory(np.random.default_rng(1), HEADER_BYTES + max_payload(7) + TAG_BYTES)
+    factory = HostileFactory(np.random.default_rng(1), HEADER_BYTES + max_payload(MAX_DOF) + TAG_BYTES)
     for category, reason in CATEGORIES.items():
         for _ in range(200):
             data, made = factory.make(category, state, command_like)
@@ -50,7 +53,7 @@ class _HostileLink:
     def __init__(self, inner, name: str, shared: dict, seed: int, per_packet: int = 3) -> None:
         self.inner, self.name, self.shared, self.per_packet = inner, name, shared, per_packet
         self.rng = np.random.default_rng(seed)
-        self.factory = HostileFactory(self.rng, HEADER_BYTES + max_payload(7) + TAG_BYTES)
+        self.factory = HostileFactory(self.rng, HEADER_BYTES + max_payload(MAX_DOF) + TAG_BYTES)
         self.sent: list[tuple[int, str]] = []  # (release [ns], the reason it must be dropped under)
 
     def transmit(self, now_ns: int, data: bytes) -> list[tuple[int, bytes]]:
@@ -102,7 +105,7 @@ def test_a_live_run_under_100k_hostile_datagrams(tmp_path, free_base) -> None:
     node reads it lowers a count here, whatever the code does.)"""
     try:
         LoopbackSniffer([1]).close()
-    except LocalError as exc:
+    except EnvironmentFailure as exc:
         pytest.skip(str(exc))
     res = fuzz_run(tmp_path, base=free_base(), duration=12.0, packets=100_000, clean=False)
     assert res["sent"] >= 100_000 and set(res["sent_by_category"]) >= set(CATEGORIES)

@@ -30,7 +30,8 @@ def _check(figures: dict) -> None:
 def test_lockstep(case: str, variant: str) -> None:
     spec = HARSH[case]
     sc = load_scenario("fr3-circle", variant=variant,
-                       overrides=[f"netem.up.spec='{spec}'", f"netem.down.spec='{spec}'", "scenario.duration_s=30"])
+                       overrides=[f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}",
+                                  "scenario.duration_s=30"])
     s = simulate(sc).summary
     _check(s)
     p = s["packets"]
@@ -49,7 +50,7 @@ def test_lockstep_sharp_over_seeds(seed: int) -> None:
     before the robot's balance was bounded by tdpa.robot_w_max_J (2, 21: 14 and 19 J released at once
     by a burst of late packets)."""
     spec = HARSH["sharp"]
-    sc = load_scenario("fr3-circle", overrides=[f"netem.up.spec='{spec}'", f"netem.down.spec='{spec}'",
+    sc = load_scenario("fr3-circle", overrides=[f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}",
                                                 "scenario.duration_s=30", f"scenario.seed={seed}"])
     s = simulate(sc, record=False).summary
     assert s["stable"] and s["w1_min_J"] >= -1e-9 and s["pc_limited_steps"] == 0

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
+import json
+import os
 
-from common.runlog import SCALARS, LogStream, RunLog, load
+import numpy as np
+import pytest
+
+from common.errors import ConfigError
+from common.runlog import PART_FORMAT, SCALARS, LogStream, RunLog, load
 
 
 def _fill(log: RunLog, rows: range) -> None:
@@ -44,3 +49,28 @@ def test_a_chunk_cut_short_is_ignored_and_close_removes_the_part(tmp_path) -> No
     log.save(tmp_path / "log.npz")
     stream.close(remove=True)
     assert not (tmp_path / "log.part").exists() and len(load(tmp_path)["t"]) == 40
+
+
+def _corrupt_files(tmp_path) -> list:
+    """Logs that are torn, altered or not ours, each as a path ``load`` is given."""
+    good = RunLog(50, 2)
+    good.steps = 50
+    good.save(tmp_path / "good.npz")
+    whole = (tmp_path / "good.npz").read_bytes()
+    files = {"random.part": os.urandom(2000), "no-header.part": b"no newline here",
+             "foreign.part": b'{"format": "other"}\n' + bytes(64),
+             "bad-fields.part": (json.dumps({"format": PART_FORMAT, "fields": {"t": ["n"]}}) + "\n").encode(),
+             "random.npz": os.urandom(2000), "torn.npz": whole[: len(whole) // 2],
+             "altered.npz": whole[:200] + bytes(len(whole) - 400) + whole[-200:]}
+    for name, data in files.items():
+        (tmp_path / name).write_bytes(data)
+    np.savez(tmp_path / "foreign.npz", x=np.zeros(3))
+    (tmp_path / "empty-folder").mkdir()
+    return [tmp_path / n for n in [*files, "foreign.npz", "empty-folder", "missing.part"]]
+
+
+def test_a_corrupt_or_foreign_log_is_a_config_error_naming_the_file(tmp_path) -> None:
+    for path in _corrupt_files(tmp_path):
+        with pytest.raises(ConfigError) as err:
+            load(path)
+        assert str(path) in str(err.value) and "\n" not in str(err.value), (path, err.value)

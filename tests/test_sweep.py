@@ -7,8 +7,10 @@ import json
 
 import pytest
 
+from common.config import load_scenario
+from common.errors import ConfigError
 from tdpa.cli import main
-from tdpa.sweep import COLUMNS, RunSpec, network_overrides, run_one
+from tdpa.sweep import COLUMNS, RunSpec, network_overrides, preset_overrides, run_one
 
 SHORT = ["--set", "scenario.duration_s=0.6", "--set", "scenario.evaluation_start_s=0.1"]
 
@@ -18,6 +20,15 @@ def test_network_overrides_split_the_rtt_and_keep_the_relative_jitter() -> None:
     assert "netem.up.delay_ms=50.0" in got and "netem.down.delay_ms=50.0" in got
     assert "netem.up.jitter_ms=2.5" in got and "netem.down.jitter_ms=2.5" in got  # 5 % of 50 ms
     assert "netem.up.jitter_ms=0.0" in network_overrides("planar-fig5", 100.0)
+
+
+def test_preset_overrides_put_the_spec_in_place_of_the_links_fields() -> None:
+    got = preset_overrides("fr3-circle", "100±50ms")  # fr3-circle's links are fields: delay, jitter, loss, order
+    for d in ("up", "down"):
+        link = getattr(load_scenario("fr3-circle", overrides=got).netem, d)
+        assert link.spec == "preset 100±50ms loss 3%" and link.given_fields() == ()
+    with pytest.raises(ConfigError, match="planar-sharp: an RTT sets the links' delay_ms, but they are tc-netem"):
+        network_overrides("planar-sharp", 100.0)
 
 
 def test_run_one_applies_rtt_variant_and_seed() -> None:

@@ -6,7 +6,7 @@ import socket
 
 import pytest
 
-from common.errors import ConfigError
+from common.errors import ConfigError, EnvironmentFailure
 from common.realtime import try_realtime
 from common.udp_endpoint import UdpEndpoint, parse_address
 
@@ -38,10 +38,10 @@ def test_drain_send_and_errors_never_raise() -> None:
     a.close()
 
 
-def test_bind_error_is_a_config_error() -> None:
+def test_a_port_in_use_is_an_environment_failure() -> None:
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
-    with pytest.raises(ConfigError, match="cannot bind"):
+    with pytest.raises(EnvironmentFailure, match="cannot bind"):
         UdpEndpoint(s.getsockname(), ("127.0.0.1", 9))
     s.close()
 

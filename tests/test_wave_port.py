@@ -61,12 +61,12 @@ def _wave(planar):
 def test_robot_wave_port_power_is_half_u2_minus_half_v2(planar) -> None:
     sc, s2b = _wave(planar)
     robot = RobotCore.from_scenario(sc, np.array([0.5, 0.5]), SEC, 0x11)
-    cloud = Envelope(ROLE_CLOUD, SEC, 0x22, max_payload=max_payload(2))
+    cloud = Envelope(ROLE_CLOUD, SEC, 0x22, max_payload=max_payload(2), config=robot.envelope.config)
     v = np.array([0.3, -0.2])
     cmd = cloud.seal(encode(CommandPacket(0, 0, -1, -1, 10.0, v)), seq=0, peer=0x11)  # 10 J sent: no PC action
     dq = np.array([0.4, 0.1])
     out = robot.step(now_ns=0, inbox=[cmd], q=np.zeros(2), dq=dq)
-    frame = Envelope(ROLE_CLOUD, SEC, 0x22, max_payload=max_payload(2)).open(out.outbox[0])
+    frame = Envelope(ROLE_CLOUD, SEC, 0x22, max_payload=max_payload(2), config=robot.envelope.config).open(out.outbox[0])
     u = Decoder(2).decode(frame.payload).dq
     np.testing.assert_allclose(out.tau, -np.array([2.0, 3.0]) * dq - s2b * v)
     np.testing.assert_allclose(u, s2b * dq + v)
@@ -76,13 +76,13 @@ def test_robot_wave_port_power_is_half_u2_minus_half_v2(planar) -> None:
 def test_cloud_wave_port_power_is_half_v2_minus_half_u2_with_implicit_damping(planar) -> None:
     sc, s2b = _wave(planar)
     cloud = CloudCore.from_scenario(sc, SEC, 0x22)
-    robot = Envelope(ROLE_ROBOT, SEC, 0x11, max_payload=max_payload(2))
-    dec, opener = Decoder(2), Envelope(ROLE_ROBOT, SEC, 0x11, max_payload=max_payload(2))
+    robot = Envelope(ROLE_ROBOT, SEC, 0x11, max_payload=max_payload(2), config=cloud.envelope.config)
+    dec, opener = Decoder(2), robot
     q = np.array([0.6, -1.2])
     for k in range(3):
         u = np.array([0.2, 0.1 * k])
         state = robot.seal(encode(StatePacket(k, k, -1, -1, 10.0, u, q)), seq=k, peer=0x22)
-        rest, damping = cloud.tau_rest.copy(), cloud.damping.copy()
+        rest, damping = cloud.side.tau_rest.copy(), cloud.side.damping.copy()
         v = dec.decode(opener.open(cloud.step(now_ns=k, inbox=[state]).outbox[0]).payload).tau
         dq_c = cloud.dq_c
         tau_port = rest - damping @ dq_c  # the torque the port exchanged: damping at the new velocity
@@ -101,7 +101,8 @@ def test_high_damping_over_a_small_wave_impedance_stays_stable() -> None:
 def _preset(scenario: str, preset: str, variant: str, seconds: float, seed: int | None = None):
     spec = f"preset {preset} loss 3%"
     return load_scenario(scenario, variant=variant, seed=seed, overrides=[
-        "tdpa.scheme=wave", f"netem.up.spec='{spec}'", f"netem.down.spec='{spec}'", f"scenario.duration_s={seconds}",
+        "tdpa.scheme=wave", f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}",
+        f"scenario.duration_s={seconds}",
         f"scenario.evaluation_start_s={min(5.0, seconds / 2)}"])
 
 

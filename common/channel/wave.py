@@ -1,0 +1,98 @@
+"""The wave scheme: wave variables with the wave-domain PO/PC of the second paper (common/wave_port.py;
+docs/WAVE.md)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from common.channel import Scheme, register
+from common.wave_port import WavePort
+
+
+class WaveRobotSide:
+    """The command carries the wave v, the state the wave u in the place of dq: per step v is drawn
+    through the wave PC, ``tau_r = -b dq - sqrt(2b) v`` and ``u = sqrt(2b) dq + v``. Outside ``active``
+    the robot sends u = 0: a wave with energy the robot does not back would be energy from nothing.
+    b [N·m·s/rad], shape (n,)."""
+
+    def __init__(self, port: WavePort, b: np.ndarray) -> None:
+        self.port = port
+        self.b = b
+        self.sqrt2b = np.sqrt(2.0 * b)
+        self.wave_v = np.zeros(b.shape[0])  # the last received wave
+        self.tau_d = np.zeros(b.shape[0])
+        self._silent = np.zeros(b.shape[0])
+
+    def receive(self, value: np.ndarray, e_in: float) -> None:
+        self.wave_v = value
+        self.port.receive_peer_energy(e_in)
+
+    def step(self, dq: np.ndarray, tau_bounds: tuple[np.ndarray, np.ndarray] | None
+             ) -> tuple[np.ndarray, np.ndarray]:
+        port = self.port
+        v = port.draw(self.wave_v)
+        self.tau_d = -self.b * dq - self.sqrt2b * self.wave_v
+        tau_r = -self.b * dq - self.sqrt2b * v
+        flow = self.sqrt2b * dq + v
+        port.send(flow)
+        return tau_r, flow
+
+    def idle(self, dq: np.ndarray) -> np.ndarray:
+        return self._silent
+
+    def new_session(self) -> None:
+        self.port.new_session()
+
+
+class WaveCloudSide:
+    """The position channel corrects u by the drift q_c - q_rd measured from the transmitted position
+    (``u - sqrt(2b) K_pos (q_c - q_rd)``, before the observer, as eq. 20 does), the wave PC draws it,
+    and the port is solved with the controller's damping D (its linear gain on dq):
+    ``(b + D) dq_c = sqrt(2b) u + tau_rest``, where ``tau_rest = tau_c,k-1 + D dq_c,k-1`` is the previous
+    torque without its damping. Only the spring part is a step old; shifting the damping too would
+    diverge once D / b > 1. The wave sent is ``v = -u - sqrt(2/b) (tau_rest - D dq_c)``, exactly the
+    torque the port exchanged."""
+
+    requires = ("damping_matrix",)
+
+    def __init__(self, port: WavePort, drift, b: np.ndarray) -> None:
+        n = b.shape[0]
+        self.port = port
+        self.drift = drift
+        self.b = np.diag(b)
+        self.sqrt2b = np.sqrt(2.0 * b)
+        self.tau_rest = np.zeros(n)  # the previous torque without its damping [N·m]
+        self.damping = np.zeros((n, n))  # the controller's damping matrix at its last call [N·m·s/rad]
+        self._v = np.zeros(n)  # this step's outgoing wave
+
+    def flow(self, dq_rd: np.ndarray, q_rd: np.ndarray, q_c: np.ndarray, tau_c: np.ndarray) -> np.ndarray:
+        s2b = self.sqrt2b
+        u = s2b * self.drift.correct(dq_rd / s2b, q_rd, q_c)  # the position channel
+        u = self.port.draw(u)
+        damping = self.damping
+        dq_c = np.linalg.solve(self.b + damping, s2b * u + self.tau_rest)
+        self._v = -u - (2.0 / s2b) * (self.tau_rest - damping @ dq_c)  # sqrt(2/b) = 2/sqrt(2b)
+        self.port.send(self._v)
+        return dq_c
+
+    def command(self, dq_c: np.ndarray, tau_c: np.ndarray, controller) -> np.ndarray:
+        self.damping = controller.damping_matrix
+        self.tau_rest = tau_c + self.damping @ dq_c
+        return self._v
+
+    def new_session(self) -> None:
+        n = self.tau_rest.shape[0]
+        self.port.new_session()
+        self.tau_rest = np.zeros(n)
+        self.damping = np.zeros((n, n))
+
+
+register(Scheme(
+    "wave",
+    robot=lambda t, n, ts, damping: WaveRobotSide(
+        WavePort(ts, enabled=t.enabled, delay_rate_bound=t.delay_rate_bound), t.wave_impedance(n)),
+    cloud=lambda t, n, ts, drift: WaveCloudSide(
+        WavePort(ts, enabled=t.enabled, delay_rate_bound=t.delay_rate_bound), drift, t.wave_impedance(n)),
+    drift_method=lambda t: "position",  # its drift correction is the position channel
+    shared=lambda t, n: {"wave_b": t.wave_impedance(n).tolist()},  # both sides transform with the same b
+))

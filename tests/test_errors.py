@@ -1,0 +1,45 @@
+"""The error taxonomy: impossible arguments are LocalErrors, the machine's failures EnvironmentFailures."""
+
+from __future__ import annotations
+
+import socket
+
+import pytest
+
+from common.codec import Decoder
+from common.envelope import ROLE_ROBOT, Envelope, Security
+from common.errors import ConfigError, EnvironmentFailure, LocalError, RemoteError, TdpaError
+from common.keyfile import write_key
+from common.replay_window import ReplayWindow
+from common.runlog import LogStream, RunLog
+from common.shared_config import DIGEST_BYTES
+from netem.proxy import UdpShim
+
+SEC = Security("mac", bytes(range(32)))
+
+
+def test_the_four_kinds_are_tdpa_errors_and_nothing_else() -> None:
+    for kind in (RemoteError, LocalError, ConfigError, EnvironmentFailure):
+        assert issubclass(kind, TdpaError) and not issubclass(kind, (OSError, ValueError))
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda tmp: Decoder(0), "n_dof"),
+    (lambda tmp: Envelope(9, SEC, 1, max_payload=100, config=bytes(DIGEST_BYTES)), "role"),
+    (lambda tmp: Envelope(ROLE_ROBOT, SEC, 0, max_payload=100, config=bytes(DIGEST_BYTES)), "session id"),
+    (lambda tmp: ReplayWindow(0), "size"),
+    (lambda tmp: LogStream(RunLog(10, 2), tmp / "log.part", flush_every=0), "flush_every"),
+    (lambda tmp: write_key(tmp / "k.key", b"short"), "32 bytes"),
+    (lambda tmp: Security("bogus", bytes(32)), "security mode 'bogus'"),
+    (lambda tmp: Security("mac"), "needs a 32-byte key"),
+])
+def test_impossible_arguments_are_a_local_error(tmp_path, make, message) -> None:
+    with pytest.raises(LocalError, match=message):
+        make(tmp_path)
+
+
+def test_a_port_in_use_is_an_environment_failure() -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        with pytest.raises(EnvironmentFailure, match="cannot bind"):
+            UdpShim._bind(busy.getsockname())
