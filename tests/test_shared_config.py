@@ -66,12 +66,17 @@ def test_the_digest_names_each_difference() -> None:
 
 
 @pytest.mark.realtime
-def test_real_nodes_of_another_scheme_refuse_each_other(tmp_path, free_base, key_file) -> None:
+@pytest.mark.parametrize("cloud_args, differs", [
+    (["fr3-circle", "--set", "tdpa.scheme=wave"], "scheme: cloud wave, robot energy"),
+    (["planar-fig5"], "n_dof: cloud 2, robot 7"),
+], ids=["wave-cloud", "planar-cloud"])
+def test_real_nodes_that_differ_refuse_each_other(cloud_args: list[str], differs: str, tmp_path, free_base,
+                                                    key_file) -> None:
     base = free_base()
     common = ["--key-file", str(key_file), "--duration", "2", "--set", "scenario.evaluation_start_s=1.0"]
-    cloud = subprocess.Popen(tdpa("cloud", "fr3-circle", "--bind", f"127.0.0.1:{base + 1}", "--peer",
-                                  f"127.0.0.1:{base}", "--out", str(tmp_path / "cloud"), "--set", "tdpa.scheme=wave",
-                                  *common), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    cloud = subprocess.Popen(tdpa("cloud", *cloud_args, "--bind", f"127.0.0.1:{base + 1}", "--peer",
+                                  f"127.0.0.1:{base}", "--out", str(tmp_path / "cloud"), *common),
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     robot = subprocess.run(tdpa("robot", "fr3-circle", "--bind", f"127.0.0.1:{base}", "--peer",
                                 f"127.0.0.1:{base + 1}", "--out", str(tmp_path / "robot"), *common),
                            capture_output=True, text=True, timeout=120)
@@ -81,7 +86,8 @@ def test_real_nodes_of_another_scheme_refuse_each_other(tmp_path, free_base, key
     assert not r["session"]["established"] and r["safe_mode"]["entered"] == 0 and r["stable"]
     assert not c["session"]["established"] and c["packets"]["config_mismatch"] > 0 and c["packets"]["fresh"] == 0
     assert c["ended"] == "no robot within the duration" and r["packets"]["fresh"] == 0
+    assert differs in c["packets"]["config_mismatch_detail"]
     lines = [line for line in cloud_err.splitlines() if "configuration differs" in line]
-    assert len(lines) == 1 and "scheme: cloud wave, robot energy" in lines[0]  # said once
+    assert len(lines) == 1 and differs in lines[0]  # said once
     log = load(tmp_path / "robot")
     assert (log["tau_r"] == -5.0 * log["dq_r"]).all()  # local damping only, the whole run
