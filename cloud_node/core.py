@@ -62,9 +62,11 @@ TRANSITIONS: dict[tuple[CloudState, CloudEvent], CloudState] = {
 
 
 class CloudStep(NamedTuple):
-    """outbox: datagrams to send (empty before the session starts)."""
+    """outbox: datagrams to send (empty before the session starts and while idle); fresh: a fresh
+    state arrived this cycle."""
 
     outbox: list[bytes]
+    fresh: bool
 
 
 class CloudCore:
@@ -156,7 +158,7 @@ class CloudCore:
                 self.machine.fire(CloudEvent.SILENCE)
                 self.events.append({"event": "robot lost", "cycle": self.cycle, "latency_cycles": self.since_fresh})
         if self.machine.state is not CloudState.ACTIVE:
-            return CloudStep([])
+            return CloudStep([], pkt is not None)
         dq_c = self.side.flow(self.dq_rd, self.q_rd, self.q_c, self.tau_c)
         self.q_c = self.q_c + self.ts * dq_c
         self.dq_c = dq_c
@@ -166,7 +168,7 @@ class CloudCore:
         out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns,
                                                       self.port.e_in, value)), seq=self.seq, peer=self.robot_session)
         self.seq += 1
-        return CloudStep([out])
+        return CloudStep([out], pkt is not None)
 
     def link_summary(self) -> dict:
         """``robot_link`` figures of a summary: robot losses, new robot sessions, idle at the end, events."""

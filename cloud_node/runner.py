@@ -113,18 +113,16 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             if stop():
                 end_reason = f"signal {stop_reason()}".strip()
                 break
-            fresh_before = core.rx.counters.fresh
             step = core.step(now_ns=now, inbox=endpoint.receive_all())
             for data in step.outbox:
                 endpoint.send(data)
-            got = core.rx.counters.fresh > fresh_before
             if core.started:
                 if t0 is None:
                     t0 = now
-                if not got:
+                if not step.fresh:
                     idle += 1
                 if j < capacity:
-                    if got and core.rtt_ns >= 0:
+                    if step.fresh and core.rtt_ns >= 0:
                         rtts[n_rtt] = core.rtt_ns
                         n_rtt += 1
                     a["q_c"][j], a["dq_c"][j], a["q_rd"][j], a["tau_c"][j] = core.q_c, core.dq_c, core.q_rd, core.tau_c

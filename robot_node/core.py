@@ -64,10 +64,12 @@ TRANSITIONS: dict[tuple[RobotState, RobotEvent], RobotState] = {
 
 
 class RobotStep(NamedTuple):
-    """tau: torque to apply without gravity [N·m], shape (n,); outbox: datagrams to send."""
+    """tau: torque to apply without gravity [N·m], shape (n,); outbox: datagrams to send; fresh: a
+    fresh command arrived this cycle (what a carrier records, without reading the receiver)."""
 
     tau: np.ndarray
     outbox: list[bytes]
+    fresh: bool
 
 
 class RobotCore:
@@ -159,7 +161,7 @@ class RobotCore:
                                                     flow, q)), seq=self.seq, peer=self.cloud_session)
         self.seq += 1
         self.cycle += 1
-        return RobotStep(tau_r, [out])
+        return RobotStep(tau_r, [out], pkt is not None)
 
     def _new_session(self) -> None:
         """A command of a cloud session we were not in: the energies restart from zero."""

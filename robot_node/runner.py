@@ -88,7 +88,6 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             inbox = endpoint.receive_all()
             plant.sense()
             q, dq = plant.q, plant.dq
-            fresh_before = core.rx.counters.fresh
             step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_bounds=plant.torque_bounds())
             for data in step.outbox:
                 endpoint.send(data)
@@ -101,9 +100,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 a["x_r"][k] = x_r
             plant.apply(tau)
             if k < capacity:
-                got = core.rx.counters.fresh > fresh_before
-                fresh[k] = got
-                if got and core.rtt_ns >= 0:
+                fresh[k] = step.fresh
+                if step.fresh and core.rtt_ns >= 0:
                     rtts[n_rtt] = core.rtt_ns
                     n_rtt += 1
                 a["q_r"][k], a["dq_r"][k], a["tau_d"][k], a["tau_r"][k] = q, dq, core.tau_d, tau

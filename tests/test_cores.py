@@ -209,3 +209,13 @@ def test_cloud_idles_when_the_robot_is_lost_and_resumes(planar) -> None:
     assert not np.allclose(frozen, q_c)  # (it did integrate before)
     assert cloud.step(now_ns=31, inbox=[_state(1, [0.6, -1.2], Z)]).outbox and not cloud.idle
     assert [e["event"] for e in cloud.events] == ["robot lost", "robot back"]
+
+
+def test_each_step_says_whether_a_fresh_packet_arrived(planar) -> None:
+    """What the carriers record per cycle comes from the step, not from the receiver's counters."""
+    robot, cloud = _robot(planar), _cloud(planar)
+    assert not robot.step(now_ns=0, inbox=[], q=Z, dq=Z).fresh
+    assert robot.step(now_ns=1, inbox=[_cmd(0, [1.0, 1.0])], q=Z, dq=Z).fresh
+    assert not robot.step(now_ns=2, inbox=[_cmd(0, [1.0, 1.0])], q=Z, dq=Z).fresh  # a replay
+    assert not cloud.step(now_ns=0, inbox=[]).fresh
+    assert cloud.step(now_ns=1, inbox=[_state(0, Z, Z)]).fresh
