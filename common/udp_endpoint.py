@@ -7,11 +7,24 @@ kernel report ICMP errors, which count as send errors, as losses on a real netwo
 from __future__ import annotations
 
 import socket
+import struct
 
 from common.errors import ConfigError, EnvironmentFailure
 
 MAX_DATAGRAM = 65535
 RECEIVE_BUFFER_BYTES = 4 << 20  # room for a burst of large hostile datagrams without losing our own
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's receive stamp of each datagram
+STAMP_SPACE = socket.CMSG_SPACE(16)  # recvmsg's ancillary room for that stamp
+
+
+def kernel_stamp_ns(ancillary: list) -> int | None:
+    """The kernel's receive stamp [ns, CLOCK_REALTIME] in ``recvmsg``'s ancillary data (a socket with
+    ``SO_TIMESTAMPNS`` set), None where there is none."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= 16:
+            sec, nsec = struct.unpack("<qq", data[:16])
+            return sec * 1_000_000_000 + nsec
+    return None
 
 
 def enlarge_receive_buffer(sock: socket.socket, size: int = RECEIVE_BUFFER_BYTES) -> int:

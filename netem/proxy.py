@@ -22,15 +22,13 @@ from typing import Callable
 import numpy as np
 
 from common.errors import EnvironmentFailure, RemoteError, TdpaError
-from common.udp_endpoint import enlarge_receive_buffer, resolve
+from common.udp_endpoint import (MAX_DATAGRAM, SO_TIMESTAMPNS, STAMP_SPACE, enlarge_receive_buffer, kernel_stamp_ns,
+                                 resolve)
 from netem.link import Link
 from netem.spec import parse_spec
 
 SPIN_NS = 150_000  # spin this long before a release instead of trusting select's timeout
 SPIN_FIFO_NS = 120_000  # under SCHED_FIFO wake-ups are faster, but on a VM still ~100 us late
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's receive time of each datagram
-_TS_SPACE = socket.CMSG_SPACE(16)
-MAX_DATAGRAM = 65535
 KEEP_SAMPLES = 600_000  # per direction: ten minutes at 1 kHz, so an endless run stays bounded
 
 
@@ -97,11 +95,8 @@ class UdpShim:
     def _arrival_ns(self, anc: list, read_ns: int) -> int:
         """A datagram's arrival [monotonic ns]: the kernel's receive stamp, so that our own wake-up
         latency does not add to the emulated delay; the time we read it where there is none."""
-        for level, kind, payload in anc:
-            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(payload) >= 16:
-                sec, nsec = int.from_bytes(payload[:8], "little"), int.from_bytes(payload[8:16], "little")
-                return min(read_ns, sec * 1_000_000_000 + nsec - self._realtime_offset)
-        return read_ns
+        stamp = kernel_stamp_ns(anc)
+        return read_ns if stamp is None else min(read_ns, stamp - self._realtime_offset)
 
     def _drain(self, direction: str, now: int) -> None:
         sock = self.robot_sock if direction == "up" else self.cloud_sock
@@ -109,7 +104,7 @@ class UdpShim:
         st = self.stats[direction]
         while True:
             try:
-                data, anc, _, _ = sock.recvmsg(MAX_DATAGRAM, _TS_SPACE)
+                data, anc, _, _ = sock.recvmsg(MAX_DATAGRAM, STAMP_SPACE)
             except (BlockingIOError, InterruptedError):
                 return
             except OSError:  # e.g. ICMP port unreachable reported on this socket: not data

@@ -320,10 +320,10 @@ def _timed_stream(dest: tuple[str, int], recv_port: int, n: int, period_s: float
     import threading
 
     from common.scheduler import FixedRateScheduler
+    from common.udp_endpoint import SO_TIMESTAMPNS, STAMP_SPACE, kernel_stamp_ns
 
-    so_timestampns = getattr(socket, "SO_TIMESTAMPNS", 35)
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    rx.setsockopt(socket.SOL_SOCKET, so_timestampns, 1)
+    rx.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
     rx.bind(("127.0.0.1", recv_port))
     rx.settimeout(0.5)
     delays: list[int] = []
@@ -331,14 +331,12 @@ def _timed_stream(dest: tuple[str, int], recv_port: int, n: int, period_s: float
     def receive() -> None:
         while True:
             try:
-                data, anc, _, _ = rx.recvmsg(64, socket.CMSG_SPACE(16))
+                data, anc, _, _ = rx.recvmsg(64, STAMP_SPACE)
             except (TimeoutError, OSError):
                 return
-            sent = struct.unpack("<q", data[:8])[0]
-            for level, kind, payload in anc:
-                if level == socket.SOL_SOCKET and kind == so_timestampns:
-                    sec, nsec = struct.unpack("<qq", payload[:16])
-                    delays.append((sec * 1_000_000_000 + nsec - sent) // 1000)
+            stamp = kernel_stamp_ns(anc)
+            if stamp is not None:
+                delays.append((stamp - struct.unpack("<q", data[:8])[0]) // 1000)
 
     thread = threading.Thread(target=receive, daemon=True)
     thread.start()

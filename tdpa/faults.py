@@ -32,16 +32,17 @@ class _Window:
 
     start: int
     end: float
-    fault: FaultSection
 
     def holds(self, k: int) -> bool:
         return self.start <= k < self.end
 
 
-def _window(f: FaultSection, ts_s: float, length_ms: float) -> _Window:
+def _window(f: FaultSection, ts_s: float) -> _Window:
+    """The steps ``f`` acts on: a kill until its restart (none: to the end), the others for duration_ms."""
+    length_ms = (f.restart_after_ms if f.restart_after_ms >= 0 else math.inf) if f.kind == "kill" else f.duration_ms
     start = int(round(f.at_s / ts_s))
     n = length_ms * 1e-3 / ts_s
-    return _Window(start, start + int(round(n)) if math.isfinite(n) else math.inf, f)
+    return _Window(start, start + int(round(n)) if math.isfinite(n) else math.inf)
 
 
 class FaultyLink:
@@ -55,9 +56,9 @@ class FaultyLink:
     def __init__(self, channel: VirtualChannel, faults: list[FaultSection], ts_s: float) -> None:
         self.channel = channel
         self.ts_ns = int(round(ts_s * 1e9))
-        self.blackouts = [_window(f, ts_s, f.duration_ms) for f in faults if f.kind == "blackout"]
-        self.bursts = [_window(f, ts_s, f.duration_ms) for f in faults if f.kind == "burst"]
-        self.replays = [_window(f, ts_s, f.duration_ms) for f in faults if f.kind == "replay"]
+        self.blackouts = [_window(f, ts_s) for f in faults if f.kind == "blackout"]
+        self.bursts = [_window(f, ts_s) for f in faults if f.kind == "burst"]
+        self.replays = [_window(f, ts_s) for f in faults if f.kind == "replay"]
         # a replay needs what was delivered over its look-back: keep that much history, no more
         self.history_steps = max((int(w.end) - w.start for w in self.replays), default=0)
         self._delivered: deque[tuple[int, bytes]] = deque()
@@ -95,14 +96,6 @@ class FaultyLink:
                 hist.popleft()
         return out
 
-    @property
-    def counters(self):
-        return self.channel.counters
-
-    @property
-    def in_flight(self) -> int:
-        return self.channel.in_flight
-
     def figures(self) -> dict[str, int]:
         return {"blackout_lost": self.blackout_lost, "burst_held": self.held, "replayed_copies": self.replayed}
 
@@ -111,11 +104,9 @@ class NodeFaults:
     """The kills and freezes of one node: its state at each step, and the steps where it restarts."""
 
     def __init__(self, node: str, faults: list[FaultSection], ts_s: float) -> None:
-        self.node = node
         mine = [f for f in faults if f.node == node]
-        self.freezes = [_window(f, ts_s, f.duration_ms) for f in mine if f.kind == "freeze"]
-        self.deaths = [_window(f, ts_s, f.restart_after_ms if f.restart_after_ms >= 0 else math.inf)
-                       for f in mine if f.kind == "kill"]
+        self.freezes = [_window(f, ts_s) for f in mine if f.kind == "freeze"]
+        self.deaths = [_window(f, ts_s) for f in mine if f.kind == "kill"]
 
     def state(self, k: int) -> str:
         if any(w.holds(k) for w in self.deaths):
@@ -128,7 +119,7 @@ class NodeFaults:
         return any(w.start == k for w in self.deaths)
 
     def restarts_at(self, k: int) -> bool:
-        return any(w.end == k and not self.state(k) == DEAD for w in self.deaths)
+        return any(w.end == k for w in self.deaths) and self.state(k) != DEAD
 
 
 class FaultPlan:
@@ -150,8 +141,7 @@ class FaultPlan:
         """Each fault with the steps it acted on, for the summary."""
         out = []
         for f in self.faults:
-            length = f.restart_after_ms if f.kind == "kill" else f.duration_ms
-            w = _window(f, self.ts_s, length if length >= 0 else math.inf)
+            w = _window(f, self.ts_s)
             out.append({"kind": f.kind, **({"node": f.node} if f.node else {"link": f.link}),
                         "start_step": w.start, "end_step": w.end if math.isfinite(w.end) else None})
         return out

@@ -29,6 +29,7 @@ import numpy as np
 from common.codec import MAX_DOF, max_payload
 from common.envelope import FLAG_ENCRYPT, FLAG_MAC, HEADER_BYTES, MAX_UDP_PAYLOAD, TAG_BYTES, VERSION
 from common.errors import EnvironmentFailure
+from common.udp_endpoint import SO_TIMESTAMPNS, STAMP_SPACE, kernel_stamp_ns
 
 # category -> the reason the receiving node gives (common.receiver.REASONS)
 CATEGORIES: dict[str, str] = {
@@ -43,7 +44,6 @@ CATEGORIES: dict[str, str] = {
     "reflected": "wrong_role",  # a genuine packet of the other direction
 }
 SO_ATTACH_FILTER = 26  # linux/filter.h; not in the socket module
-SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's stamp of each frame
 REPLAY_AGE_S = 0.1  # replay captures this old: their originals are queued at their first hop
 REPLAY_MAX_AGE_S = 1.0  # and no older: far inside the receivers' replay window (4096 packets, 4 s)
 CONTROL_CATEGORY = "control_garbage"  # random bytes or absurd JSON at the shim's control port
@@ -149,7 +149,7 @@ class LoopbackSniffer:
     def drain(self, limit: int = 2000) -> None:
         for _ in range(limit):
             try:
-                frame, anc, _, addr = self.sock.recvmsg(70_000, socket.CMSG_SPACE(16))
+                frame, anc, _, addr = self.sock.recvmsg(70_000, STAMP_SPACE)
             except (BlockingIOError, InterruptedError):
                 return
             if addr[2] == socket.PACKET_OUTGOING:  # lo shows each frame twice: keep the incoming copy
@@ -166,11 +166,8 @@ class LoopbackSniffer:
 
     def _captured_s(self, anc: list) -> float:
         """A frame's capture time [s, monotonic clock]: the kernel's stamp, or now without one."""
-        for level, kind, data in anc:
-            if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= 16:
-                sec, nsec = struct.unpack("qq", data[:16])
-                return sec + nsec * 1e-9 - self._realtime_offset_s
-        return time.monotonic()
+        stamp = kernel_stamp_ns(anc)
+        return time.monotonic() if stamp is None else stamp * 1e-9 - self._realtime_offset_s
 
     def latest(self, port: int) -> bytes | None:
         box = self.recent.get(port)
