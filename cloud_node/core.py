@@ -18,12 +18,16 @@ The channel scheme (``tdpa.scheme``) is a plugin (common/channel/): the core hol
 which gives the virtual robot's velocity from the received state and, once the controller ran, the
 vector the command carries; it never asks which scheme it is. The states are a transition table
 (:data:`TRANSITIONS`): ``waiting`` for a robot, ``active``, ``idle`` while the robot is lost.
+
+A state from a robot configured otherwise (another digest, common/shared_config.py) starts nothing; the
+cloud answers it with a command that carries only its own digest, which that robot drops and counts
+in turn, so both nodes name the mismatch.
 """
 
 from __future__ import annotations
 
+import math
 from enum import Enum, StrEnum
-from inspect import getattr_static
 from typing import Iterable, NamedTuple
 
 import numpy as np
@@ -34,9 +38,10 @@ from cloud_node.model import PinocchioModel
 from common.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payload
 from common.config import Scenario
 from common.envelope import ROLE_CLOUD, Envelope, Security
-from common.channel import SCHEMES, CloudSide
-from common.errors import ConfigError
+from common.channel import SCHEMES, CloudSide, Port
+from common.controller import Controller
 from common.receiver import Receiver
+from common.records import CloudRecord
 from common.reference import build_reference
 from common.shared_config import SharedConfig
 from common.state_machine import StateMachine
@@ -63,10 +68,11 @@ TRANSITIONS: dict[tuple[CloudState, CloudEvent], CloudState] = {
 
 class CloudStep(NamedTuple):
     """outbox: datagrams to send (empty before the session starts and while idle); fresh: a fresh
-    state arrived this cycle."""
+    state arrived this cycle; record: what the core did (or holds, outside ``active``), for the run log."""
 
     outbox: list[bytes]
     fresh: bool
+    record: CloudRecord
 
 
 class CloudCore:
@@ -77,13 +83,9 @@ class CloudCore:
     """
 
     def __init__(self, *, n_dof: int, ts_s: float, side: CloudSide, drift: DriftCompensator,
-                 controller, reference, security: Security, session: int, config: bytes,
+                 controller: Controller, reference, security: Security, session: int, config: bytes,
                  lost_after: int = 20) -> None:
-        # looked up without calling a property: a capability is declared, not computed here
-        missing = [name for name in side.requires if getattr_static(controller, name, None) is None]
-        if missing:
-            raise ConfigError(f"controller {type(controller).__name__} lacks {', '.join(missing)}, which the "
-                              f"{type(side).__name__} needs")
+        # the controller has the capabilities the side reads: the scenario checked them when it loaded
         self.n = n_dof
         self.ts = ts_s
         self.side = side
@@ -105,7 +107,8 @@ class CloudCore:
         self.q_rd = np.zeros(n_dof)
         self.dq_rd = np.zeros(n_dof)
         self.tau_c = np.zeros(n_dof)
-        self.x_ref = np.zeros(3)
+        self.x_ref = reference.at(0.0)[0]  # the session's first reference, until it starts
+        self._no_tool = np.full(3, np.nan)  # the virtual tool before the session: none
         self.seq = 0
         self.echo_seq = -1
         self.echo_t_ns = -1
@@ -116,8 +119,8 @@ class CloudCore:
         model = PinocchioModel(scenario.model_path(), scenario.robot.site)
         t, ts = scenario.tdpa, scenario.scenario.ts_s
         scheme = SCHEMES[t.scheme]
-        drift = DriftCompensator(scheme.drift_method(t), t.k_pos_matrix(model.n), ts, enabled=t.drift_compensation)
-        return cls(n_dof=model.n, ts_s=ts, side=scheme.cloud(t, model.n, ts, drift), drift=drift,
+        drift = DriftCompensator(scheme.drift_method(t.own), t.k_pos_matrix(model.n), ts, enabled=t.drift_compensation)
+        return cls(n_dof=model.n, ts_s=ts, side=scheme.cloud(t, t.own, model.n, ts, drift), drift=drift,
                    controller=build_controller(scenario.controller, model, ts),
                    reference=build_reference(scenario.reference), security=security, session=session,
                    config=SharedConfig.of(scenario, model.n).digest(), lost_after=scenario.robot.safe_after_cycles)
@@ -158,7 +161,7 @@ class CloudCore:
                 self.machine.fire(CloudEvent.SILENCE)
                 self.events.append({"event": "robot lost", "cycle": self.cycle, "latency_cycles": self.since_fresh})
         if self.machine.state is not CloudState.ACTIVE:
-            return CloudStep([], pkt is not None)
+            return CloudStep(self._refusal(now_ns) if self.rx.refused else [], pkt is not None, self.record())
         dq_c = self.side.flow(self.dq_rd, self.q_rd, self.q_c, self.tau_c)
         self.q_c = self.q_c + self.ts * dq_c
         self.dq_c = dq_c
@@ -168,7 +171,24 @@ class CloudCore:
         out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns,
                                                       self.port.e_in, value)), seq=self.seq, peer=self.robot_session)
         self.seq += 1
-        return CloudStep([out], pkt is not None)
+        return CloudStep([out], pkt is not None, self.record())
+
+    def record(self, port: Port | None = None) -> CloudRecord:
+        """This cycle's record; ``port``: the port whose figures to log instead of ours (lockstep logs
+        the session's, which outlives a killed process)."""
+        p = port or self.port
+        d = self.q_c - self.q_rd
+        return CloudRecord(self.q_c, self.dq_c, self.q_rd, self.tau_c, self.x_ref,
+                           self.controller.x if self.started else self._no_tool, math.sqrt(d.dot(d)),
+                           p.coef, p.e_in, p.e_out, p.e_diss, p.shortage, p.w)
+
+    def _refusal(self, now_ns: int) -> list[bytes]:
+        """A command that carries nothing but our digest, for a robot configured otherwise: the robot
+        drops it as ``config_mismatch`` too, so both nodes count the mismatch and name it."""
+        out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, -1, -1, 0.0, np.zeros(self.n))),
+                                 seq=self.seq, peer=0)
+        self.seq += 1
+        return [out]
 
     def link_summary(self) -> dict:
         """``robot_link`` figures of a summary: robot losses, new robot sessions, idle at the end, events."""

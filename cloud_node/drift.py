@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from common.config import DRIFT_METHODS
+from common.channel import DRIFT_METHODS
 from common.errors import LocalError
 
 

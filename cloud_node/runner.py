@@ -14,26 +14,23 @@ comes from sleeping in ``select`` on the socket until the cycle's spin phase.
 
 from __future__ import annotations
 
-import math
 import select
 import time
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
 from cloud_node.core import CloudCore
 from common.config import Scenario
 from common.envelope import Security, new_session_id
-from common.node_report import (begin_loop, identity, packets, port_figures, rtt_ms, tell_mismatch,
-                                 write_outputs)
-from common.runlog import RunLog
+from common.histogram import Histogram
+from common.node_report import LogWarning, begin_loop, cloud_figures, identity, log_figures, packets, rtt_ms, tell_mismatch
 from common.realtime import leave_loop
+from common.recorder import LogOptions
 from common.scheduler import FixedRateScheduler
 from common.status import STATUS_NAME, StatusFile, share
 from common.udp_endpoint import UdpEndpoint
 
-DEFAULT_CAPACITY_S = 600.0
 LEAD_NS = 150_000  # wake this long after a state packet arrives (more than the spin, so that select sees it)
 PLL_GAIN = 0.05
 
@@ -70,34 +67,52 @@ class _ArrivalSleep:
 
 def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,
               out: Path, security: Security, stop: Callable[[], bool], stop_reason: Callable[[], str] = lambda: "",
-              rt_priority: int | None = 50, cpu: int | None = None) -> dict:
-    """Run until ``duration_s`` [s] (None: until stopped); write ``out/log.npz`` and ``out/summary.json``
-    (the log also streamed to ``out/log.part`` while running).
+              rt_priority: int | None = 50, cpu: int | None = None, log: LogOptions = LogOptions()) -> dict:
+    """Run until ``duration_s`` [s] (None: until stopped); stream the log to ``out/log/`` and write
+    ``out/summary.json`` (rewritten every 5 s while running).
 
     security: packet authentication; rt_priority: SCHED_FIFO priority to ask for (None: stay
-    SCHED_OTHER); cpu: pin to this CPU.
+    SCHED_OTHER); cpu: pin to this CPU; log: how the log is kept (every N-th session cycle, the chunk,
+    a size limit past which logging stops, never control).
     """
     session_id = new_session_id()
     core = CloudCore.from_scenario(scenario, security, session_id)
     ts_ns = int(round(scenario.scenario.ts_s * 1e9))
     steps = int(round(duration_s / scenario.scenario.ts_s)) if duration_s else None
-    capacity = steps or int(DEFAULT_CAPACITY_S / scenario.scenario.ts_s)
-    log = RunLog(capacity, core.n)
-    a = log.arrays
-    rtts = np.zeros(capacity, dtype=np.int64)
-    n_rtt = idle = 0
+    rtts = Histogram()  # every round trip [ns]
+    idle = 0
     endpoint = UdpEndpoint(bind, peer)
     arrivals = _ArrivalSleep(endpoint.sock)
-    sched = FixedRateScheduler(ts_ns, capacity=capacity, sleep=arrivals)
+    sched = FixedRateScheduler(ts_ns, sleep=arrivals)
     port = core.port
     end_reason = "duration"
     ident = identity("cloud", scenario, security, session_id)
     status = StatusFile(out / STATUS_NAME)
-    stream, realtime = begin_loop(out, log, ident, sched, rt_priority, cpu)
+    recorder, live, realtime = begin_loop(out, core.n, ident, sched, rt_priority, cpu, log)
+    log_warning = LogWarning("cloud")
     told = False  # what differs from a misconfigured peer, said once on stderr
     t0 = None
     k = 0  # cycles since this process started
     j = 0  # cycles since the session started: the run's duration and the log count these
+
+    def summary(end_reason: str) -> dict:
+        """The summary so far (every figure over the whole run)."""
+        return {
+            **ident,
+            "ended": end_reason,
+            "cycles": k,
+            "session_cycles": j,
+            "loop": sched.stats(),
+            "realtime": realtime,
+            "packets": packets(endpoint, core.rx),
+            "rtt_ms": rtt_ms(rtts),
+            "session": {"established": core.started, "robot_sessions": core.rx.session_changes,
+                        "robot_session_at_end": f"{core.robot_session:016x}" if core.robot_session else None},
+            "idle_cycles": idle,  # session cycles without a fresh state
+            "log": log_figures(recorder),
+            **cloud_figures(port, core.link_summary()),
+        }
+
     try:
         while True:
             if steps is not None and (j >= steps or (not core.started and k >= steps)):
@@ -121,45 +136,24 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                     t0 = now
                 if not step.fresh:
                     idle += 1
-                if j < capacity:
-                    if step.fresh and core.rtt_ns >= 0:
-                        rtts[n_rtt] = core.rtt_ns
-                        n_rtt += 1
-                    a["q_c"][j], a["dq_c"][j], a["q_rd"][j], a["tau_c"][j] = core.q_c, core.dq_c, core.q_rd, core.tau_c
-                    a["x_ref"][j], a["x_c"][j] = core.x_ref, core.controller.x
-                    d = core.q_c - core.q_rd
-                    a["drift"][j] = math.sqrt(d.dot(d))
-                    a["t"][j], a["t_clock"][j], a["beta"][j] = (now - t0) * 1e-9, now * 1e-9, port.coef
-                    a["E2_in"][j], a["E2_out"][j], a["E2_diss"][j] = port.e_in, port.e_out, port.e_diss
-                    a["S2"][j], a["W2"][j] = port.shortage, port.w
-                    log.steps = j + 1
+                if step.fresh and core.rtt_ns >= 0:
+                    rtts.record(core.rtt_ns)
+                recorder.row((now - t0) * 1e-9, now * 1e-9, step.record)
                 j += 1
             sched.done()
-            stream.due()  # in the slack before the next deadline
+            k += 1
+            recorder.due()  # in the slack before the next deadline
+            log_warning.check(recorder)
             told = tell_mismatch("cloud", core.rx, told)
             if status.due(now):  # once a second of the host clock, in the slack too
                 status.write(now, _status(status, core, None if t0 is None else (now - t0) * 1e-9, j))
-            k += 1
+            elif live.due(now):  # every few seconds, in another cycle's slack
+                live.write(now, summary(end_reason))
     finally:
         leave_loop()
         endpoint.close()
         status.close()
-    summary = {
-        **ident,
-        "ended": end_reason,
-        "cycles": k,
-        "session_cycles": j,
-        "loop": sched.stats(),
-        "realtime": realtime,
-        "packets": packets(endpoint, core.rx),
-        "rtt_ms": rtt_ms(rtts[:n_rtt]),
-        "session": {"established": core.started, "robot_sessions": core.rx.session_changes,
-                    "robot_session_at_end": f"{core.robot_session:016x}" if core.robot_session else None},
-        "idle_cycles": idle,  # session cycles without a fresh state
-        "robot_link": {"lost": sum(e["event"] == "robot lost" for e in core.events),
-                       "new_sessions": sum(e["event"] == "new session" for e in core.events),
-                       "idle_at_end": core.idle, "events": core.events},
-        **port_figures(port, 2),
-    }
-    write_outputs(out, log, summary, stream)
-    return summary
+        recorder.close()
+    final = summary(end_reason)
+    live.close(final)
+    return final

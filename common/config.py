@@ -3,11 +3,13 @@
 Every section is a frozen dataclass validated at construction. Unknown keys are rejected with a
 close-match suggestion, bad values with the valid choices. All of it raises :class:`ConfigError`.
 Each key's unit, valid values and meaning sit in its field's metadata (:func:`doc`), which
-``tdpa config-doc`` renders as docs/CONFIG.md.
+``tdpa config-doc`` renders as docs/CONFIG.md. The plugins own their keys: a channel scheme's are its
+config dataclass in ``[tdpa.<scheme>]`` (common/channel/), a controller's the rest of ``[controller]``
+(common/controller.py); the sections holding them build them from the live registries (``from_table``).
 
 Layering: file -> variant (``no-tdpa`` | ``baseline`` | ``modified``) -> ``--set KEY=VALUE`` overrides
--> ``--seed``. An explicit variant (``--variant``) sets its [tdpa] switches over the file's; the file's
-own top-level ``variant`` only fills the switches its [tdpa] leaves out.
+-> ``--seed``. An explicit variant (``--variant``) sets its [tdpa] switches (with ``tdpa.energy.shortage``)
+over the file's; the file's own top-level ``variant`` only fills the switches its [tdpa] leaves out.
 """
 
 from __future__ import annotations
@@ -26,18 +28,19 @@ import numpy as np
 
 from common.errors import ConfigError, EnvironmentFailure, LocalError
 from common.channel import SCHEMES as CHANNEL_SCHEMES
+from common.controller import controllers
+from common.schema import choice, doc, one_of, positive
 
 VARIANTS: tuple[str, ...] = ("no-tdpa", "baseline", "modified")
-# What each variant sets in [tdpa]: the published framework before the paper is "baseline".
+# What each variant sets below [tdpa], a scheme's own switch by its subtable ("energy.shortage": only
+# a run of that scheme compares it, TdpaSection.setting). The framework before the paper is "baseline".
 VARIANT_SETTINGS: dict[str, dict[str, bool]] = {
-    "no-tdpa": {"enabled": False, "drift_compensation": False, "shortage": False},
-    "baseline": {"enabled": True, "drift_compensation": False, "shortage": False},
-    "modified": {"enabled": True, "drift_compensation": True, "shortage": True},
+    "no-tdpa": {"enabled": False, "drift_compensation": False, "energy.shortage": False},
+    "baseline": {"enabled": True, "drift_compensation": False, "energy.shortage": False},
+    "modified": {"enabled": True, "drift_compensation": True, "energy.shortage": True},
 }
 CUSTOM = "custom"  # what a run reports whose switches match no variant; never a variant to choose
 SCHEMES: tuple[str, ...] = tuple(CHANNEL_SCHEMES)  # the registered channel schemes (common/channel/)
-CONTROLLERS: tuple[str, ...] = ("cartesian_pd", "cartesian_impedance")  # = cloud_node.controllers.REGISTRY (tested)
-DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")
 DISTRIBUTIONS: tuple[str, ...] = ("uniform", "normal", "pareto", "paretonormal", "gamma")
 ORDERS: tuple[str, ...] = ("keep", "reorder")
 LOSS_MODELS: tuple[str, ...] = ("random", "gemodel", "state")
@@ -46,28 +49,6 @@ REFERENCE_KINDS: tuple[str, ...] = ("point", "circle")
 FAULT_KINDS: tuple[str, ...] = ("kill", "freeze", "blackout", "burst", "replay")
 FAULT_NODES: tuple[str, ...] = ("robot", "cloud")
 FAULT_LINKS: tuple[str, ...] = ("up", "down", "both")
-AXES = "xyz"
-
-
-def _choice(value: str, choices: tuple[str, ...], key: str) -> None:
-    if value not in choices:
-        hint = difflib.get_close_matches(value, choices, n=1)
-        extra = f" (did you mean '{hint[0]}'?)" if hint else ""
-        raise ConfigError(f"{key} = '{value}' is not valid{extra}; choose one of: {', '.join(choices)}")
-
-
-def _positive(value: float, key: str, *, allow_zero: bool = False) -> None:
-    if not (value >= 0 if allow_zero else value > 0) or not np.isfinite(value):
-        raise ConfigError(f"{key} = {value} must be {'>= 0' if allow_zero else '> 0'} and finite")
-
-
-def doc(unit: str, valid: str, meaning: str) -> dict[str, str]:
-    """A key's documentation, as ``field(metadata=...)``: its unit ("—" for none), valid values, meaning."""
-    return {"unit": unit, "valid": valid, "meaning": meaning}
-
-
-def _one_of(choices: tuple[str, ...]) -> str:
-    return ", ".join(f'"{c}"' for c in choices)
 
 
 @dataclass(frozen=True)
@@ -86,8 +67,8 @@ class ScenarioSection:
         "s", "[0, duration_s)", "Start of the tracking-error window (MSE), which runs from here to the end."))
 
     def __post_init__(self) -> None:
-        _positive(self.duration_s, "duration_s")
-        _positive(self.ts_s, "ts_s")
+        positive(self.duration_s, "duration_s")
+        positive(self.ts_s, "ts_s")
         if not 0.0 <= self.evaluation_start_s < self.duration_s:
             raise ConfigError(f"evaluation_start_s = {self.evaluation_start_s} must lie in [0, duration_s = "
                               f"{self.duration_s}); set scenario.evaluation_start_s for a shorter run")
@@ -126,56 +107,54 @@ class RobotSection:
         "cycles", ">= 1", "Cycles without a fresh command before safe mode (libfranka stops after 20)."))
 
     def __post_init__(self) -> None:
-        _positive(self.max_joint_speed_rad_s, "max_joint_speed_rad_s")
+        positive(self.max_joint_speed_rad_s, "max_joint_speed_rad_s")
         for v in self.safe_damping_nms:
-            _positive(v, "safe_damping_nms")
+            positive(v, "safe_damping_nms")
         if self.safe_after_cycles < 1:
             raise ConfigError(f"safe_after_cycles = {self.safe_after_cycles} must be >= 1")
-        _positive(self.rate_limit_nm_s, "rate_limit_nm_s", allow_zero=True)
+        positive(self.rate_limit_nm_s, "rate_limit_nm_s", allow_zero=True)
         for v in self.velocity_limits_rad_s:
-            _positive(v, "velocity_limits_rad_s")
+            positive(v, "velocity_limits_rad_s")
 
 
 @dataclass(frozen=True)
 class ControllerSection:
-    """The cloud's controller and its gains (ko to tank_max_J: cartesian_impedance only, a 6-D task)."""
+    """The cloud's controller: ``name`` picks a plugin (common/controller.py; the bundled ones are in
+    cloud_node/controllers/), and the other keys of [controller] are that controller's own (a table each, below)."""
 
-    name: str = field(default="cartesian_pd", metadata=doc("—", _one_of(CONTROLLERS), "The controller, by name."))
-    axes: str = field(default="xyz", metadata=doc(
-        "—", 'distinct letters of "xyz"; "xyz" for cartesian_impedance',
-        'Task axes of the tool position, e.g. "xyz" or "xz".'))
-    kp: tuple[float, ...] = field(default=(500.0,), metadata=doc(
-        "N/m", "each > 0, finite; 1 value or one per axis", "Stiffness per task axis (one value broadcasts)."))
-    kd: tuple[float, ...] = field(default=(40.0,), metadata=doc(
-        "N·s/m", "each > 0, finite; 1 value or one per axis", "Damping per task axis (one value broadcasts)."))
-    ko: float = field(default=50.0, metadata=doc("N·m/rad", ">= 0, finite", "Isotropic orientation stiffness."))
-    do: float = field(default=5.0, metadata=doc("N·m·s/rad", ">= 0, finite", "Isotropic orientation damping."))
-    kn: float = field(default=10.0, metadata=doc("N·m/rad", ">= 0, finite", "Null-space posture stiffness."))
-    dn: float = field(default=2.0, metadata=doc("N·m·s/rad", ">= 0, finite", "Null-space posture damping."))
-    tank_init_J: float = field(default=0.5, metadata=doc(
-        "J", ">= 0, finite; <= tank_max_J", "Initial energy of the tank that keeps the posture stiffness passive."))
-    tank_max_J: float = field(default=1.0, metadata=doc("J", ">= 0, finite", "Capacity of that energy tank."))
+    name: str = field(default="cartesian_pd", metadata=doc(
+        "—", "a registered controller (the tables below)", "The controller, by name."))
+    params: Any = field(default=None, metadata={"plugins": True})  # its config dataclass; None: the defaults
 
     def __post_init__(self) -> None:
-        _choice(self.name, CONTROLLERS, "name")
-        if not self.axes or any(a not in AXES for a in self.axes) or len(set(self.axes)) != len(self.axes):
-            raise ConfigError(f"axes = '{self.axes}' must be distinct letters from 'xyz'")
-        for key in ("kp", "kd"):
-            gains = getattr(self, key)
-            if len(gains) not in (1, len(self.axes)):
-                raise ConfigError(f"{key} needs 1 or {len(self.axes)} values, got {len(gains)}")
-            for g in gains:
-                _positive(g, f"{key}")
-        for key in ("ko", "do", "kn", "dn", "tank_init_J", "tank_max_J"):
-            _positive(getattr(self, key), key, allow_zero=True)
-        if self.tank_init_J > self.tank_max_J:
-            raise ConfigError(f"tank_init_J = {self.tank_init_J} exceeds tank_max_J = {self.tank_max_J}")
-        if self.name == "cartesian_impedance" and self.axes != "xyz":
-            raise ConfigError(f"axes = '{self.axes}': cartesian_impedance needs the full task, 'xyz'")
+        plugins = controllers()
+        choice(self.name, tuple(plugins), "name")
+        config = plugins[self.name].config
+        if self.params is None:
+            object.__setattr__(self, "params", config())  # frozen: the one write, at construction
+        elif not isinstance(self.params, config):
+            raise LocalError(f"controller params {type(self.params).__name__} do not fit controller "
+                             f"'{self.name}' (its config is {config.__name__})")
 
-    def gain(self, key: str) -> np.ndarray:
-        """kp or kd as a vector over the task axes, shape (len(axes),)."""
-        return np.broadcast_to(np.asarray(getattr(self, key), dtype=float), (len(self.axes),)).copy()
+    @classmethod
+    def from_table(cls, data: Mapping[str, Any], prefix: str) -> "ControllerSection":
+        """[controller]: ``name``, then the named controller's own keys, built by its config dataclass."""
+        plugins = controllers()
+        name = _coerce(str, data.get("name", cls.name), f"{prefix}name")
+        choice(name, tuple(plugins), f"{prefix}name")
+        own = _keys(plugins[name].config)
+        for key in data:
+            if key == "name" or key in own:
+                continue
+            if any(key in _keys(p.config) for p in plugins.values()):
+                raise ConfigError(f"{prefix}{key}: not a key of controller '{name}' (its keys: {', '.join(own)})")
+            raise _unknown_key(key, prefix, ["name", *own])
+        return cls(name, build(plugins[name].config, {k: v for k, v in data.items() if k != "name"}, prefix=prefix))
+
+    @classmethod
+    def plugin_tables(cls) -> list[tuple[str, str, type]]:
+        """For docs/CONFIG.md: (subtable: none, the condition, the config) per registered controller, by name."""
+        return [("", f'name = "{name}"', plugin.config) for name, plugin in sorted(controllers().items())]
 
 
 @dataclass(frozen=True)
@@ -183,7 +162,7 @@ class ReferenceSection:
     """The tool's reference: a point to regulate to, or a circle (center to depth_m: kind "circle" only)."""
 
     kind: str = field(default="point", metadata=doc(
-        "—", _one_of(REFERENCE_KINDS), '"point": regulation to point; "circle": a circle in the horizontal plane '
+        "—", one_of(REFERENCE_KINDS), '"point": regulation to point; "circle": a circle in the horizontal plane '
         "through center."))
     point: tuple[float, ...] = field(default=(0.5, 0.0, 0.5), metadata=doc("m", "3 values", "The point (x, y, z)."))
     center: tuple[float, ...] = field(default=(0.5, 0.0, 0.21), metadata=doc(
@@ -195,65 +174,89 @@ class ReferenceSection:
         "m", "any number", "The commanded depth below the circle's plane (into a table)."))
 
     def __post_init__(self) -> None:
-        _choice(self.kind, REFERENCE_KINDS, "kind")
+        choice(self.kind, REFERENCE_KINDS, "kind")
         for key in ("point", "center"):
             if len(getattr(self, key)) != 3:
                 raise ConfigError(f"{key} needs 3 values [m], got {len(getattr(self, key))}")
-        _positive(self.radius_m, "radius_m", allow_zero=True)
-        _positive(self.period_s, "period_s")
+        positive(self.radius_m, "radius_m", allow_zero=True)
+        positive(self.period_s, "period_s")
 
 
 @dataclass(frozen=True)
 class TdpaSection:
-    """Channel passivation: the scheme, its PO/PC and the paper's modifications."""
+    """Channel passivation: the scheme, its PO/PC switch and the drift correction every scheme has.
+
+    Each scheme's own keys sit in its subtable ([tdpa.energy], [tdpa.wave]; common/channel/), not flat in
+    [tdpa]: a sweep switches schemes on one file (``--set tdpa.scheme=wave`` on a preset that sets the
+    energy scheme's eta), where flat keys would be either refused or silently ignored. Every subtable is
+    checked by its own scheme whichever is selected; only the selected scheme's (``TdpaSection.own``) is
+    used, and only it enters the digest (common/shared_config.py)."""
 
     scheme: str = field(default="energy", metadata=doc(
-        "—", _one_of(SCHEMES), '"energy": the first paper\'s TDPA; "wave": wave variables with the wave-domain '
+        "—", one_of(SCHEMES), '"energy": the first paper\'s TDPA; "wave": wave variables with the wave-domain '
         "PO/PC of the second paper (common/wave_port.py)."))
     enabled: bool = field(default=True, metadata=doc("—", "true, false", "PO/PC active; false: observe only."))
     drift_compensation: bool = field(default=True, metadata=doc(
-        "—", "true, false", "Drift compensation (eq. 20) by the method drift; in the wave scheme, the position "
-        "channel: the transmitted q_r corrects the incoming wave before the observer."))
-    drift: str = field(default="velocity", metadata=doc(
-        "—", _one_of(DRIFT_METHODS), '"velocity" (eq. 21) or "position" (q_c - q_rd).'))
+        "—", "true, false", "Drift compensation (eq. 20), in the energy scheme by the method tdpa.energy.drift; "
+        "in the wave scheme, the position channel: the transmitted q_r corrects the incoming wave before the "
+        "observer."))
     k_pos: tuple[Any, ...] = field(default=(5.0,), metadata=doc(
         "1/s", "a number, a list (diagonal) or a square list of lists, 1 or n per side; with drift_compensation "
         "I - ts*K_pos must be Schur (diagonal: 0 < k < 2/ts)", "The drift gain K_pos."))
-    shortage: bool = field(default=True, metadata=doc(
-        "—", "true, false", "Passivity-shortage augmentation (eq. 24; energy scheme only)."))
-    eta: float = field(default=0.6, metadata=doc(
-        "—", "[0, 1]", "The shortage share (eq. 25); 0 disables the augmentation."))
-    epsilon: float = field(default=1e-14, metadata=doc(
-        "—", ">= 0, finite", "Gate on |v|^2 or |f|^2 below which the PC does not divide."))
-    robot_w_max_J: float = field(default=1.0, metadata=doc(
-        "J", "> 0 (inf: no bound)", "The most energy the robot's port may hold for release (its W1; energy "
-        "scheme); a surplus is cut, so no burst of late packets releases more at once."))
-    wave_b: tuple[float, ...] = field(default=(5.0,), metadata=doc(
-        "N·m·s/rad", "one or more values > 0; 1 value or one per joint", "The wave impedance b (wave scheme)."))
-    delay_rate_bound: float = field(default=0.0, metadata=doc(
-        "—", "[0, 1)", "Remark 1's d̄: a static gain sqrt(1 - d̄) on incoming waves (wave scheme)."))
+    # (scheme name, its config) for every registered scheme, in registry order; a tuple keeps it hashable
+    params: tuple[tuple[str, Any], ...] = field(default=(), metadata={"plugins": True})
 
     def __post_init__(self) -> None:
-        _choice(self.scheme, tuple(CHANNEL_SCHEMES), "scheme")  # the live registry: a plugin may add one
-        if not self.wave_b or any(not b > 0 for b in self.wave_b):
-            raise ConfigError(f"wave_b = {list(self.wave_b)} must be one or more values > 0 [N·m·s/rad]")
-        if not 0.0 <= self.delay_rate_bound < 1.0:
-            raise ConfigError(f"delay_rate_bound = {self.delay_rate_bound} must lie in [0, 1) (Remark 1)")
-        _choice(self.drift, DRIFT_METHODS, "drift")
-        if not 0.0 <= self.eta <= 1.0:
-            raise ConfigError(f"eta = {self.eta} must lie in [0, 1] (paper eq. 25)")
-        _positive(self.epsilon, "epsilon", allow_zero=True)
-        if not self.robot_w_max_J > 0:
-            raise ConfigError(f"robot_w_max_J = {self.robot_w_max_J} must be > 0 [J] (inf: no bound)")
+        choice(self.scheme, tuple(CHANNEL_SCHEMES), "scheme")  # the live registry: a plugin may add one
+        given = dict(self.params)
+        for name, cfg in given.items():
+            if name in CHANNEL_SCHEMES and not isinstance(cfg, CHANNEL_SCHEMES[name].config):
+                raise LocalError(f"tdpa params of scheme '{name}' are a {type(cfg).__name__}, not its "
+                                 f"{CHANNEL_SCHEMES[name].config.__name__}")
+        # frozen: the one write, at construction; a scheme left out gets its defaults
+        object.__setattr__(self, "params", tuple((name, given[name] if name in given else s.config())
+                                                 for name, s in CHANNEL_SCHEMES.items()))
         rows = [r if isinstance(r, tuple) else None for r in self.k_pos]
         if any(r is not None for r in rows) and (any(r is None for r in rows) or any(len(r) != len(rows) for r in rows)):
             raise ConfigError("k_pos must be a scalar, a list (diagonal) or a square list of lists")
 
-    def wave_impedance(self, n: int) -> np.ndarray:
-        """b [N·m·s/rad], shape (n,)."""
-        if len(self.wave_b) not in (1, n):
-            raise ConfigError(f"tdpa.wave_b needs 1 or {n} values, got {len(self.wave_b)}")
-        return np.broadcast_to(np.asarray(self.wave_b, dtype=float), (n,)).copy()
+    @classmethod
+    def from_table(cls, data: Mapping[str, Any], prefix: str) -> "TdpaSection":
+        """[tdpa]: its own keys, and a subtable per registered scheme built by that scheme's config."""
+        names = [*_keys(cls), *CHANNEL_SCHEMES]
+        for key in data:
+            if key not in names:
+                owners = [n for n, s in CHANNEL_SCHEMES.items() if key in _keys(s.config)]
+                if owners:  # a key of the flat [tdpa] of old: say where it lives now
+                    raise ConfigError(f"unknown key '{prefix}{key}'; " + "; ".join(
+                        f"the {n} scheme's keys are under [{prefix}{n}]: {prefix}{n}.{key}" for n in owners))
+                # close matches among the schemes' keys too, also as "<scheme>_<key>" (e.g. wave_b of old)
+                raise _unknown_key(key, prefix, names, elsewhere={
+                    alias: f"{prefix}{n}.{k}" for n, s in CHANNEL_SCHEMES.items() for k in _keys(s.config)
+                    for alias in (k, f"{n}_{k}")})
+        for n, s in CHANNEL_SCHEMES.items():
+            sub = data.get(n, {})
+            for key in sub if isinstance(sub, Mapping) else ():  # (not a table: _coerce says so)
+                if key not in _keys(s.config):
+                    raise _unknown_key(key, f"{prefix}{n}.", _keys(s.config), whose=f"the {n} scheme's")
+        params = tuple((n, _coerce(s.config, data.get(n, {}), f"{prefix}{n}")) for n, s in CHANNEL_SCHEMES.items())
+        return _build_fields(cls, {k: v for k, v in data.items() if k not in CHANNEL_SCHEMES}, prefix=prefix,
+                             params=params)
+
+    @classmethod
+    def plugin_tables(cls) -> list[tuple[str, str, type]]:
+        """For docs/CONFIG.md: (subtable, no condition, the config) per registered scheme, by name."""
+        return [(name, "", CHANNEL_SCHEMES[name].config) for name in sorted(CHANNEL_SCHEMES)]
+
+    @property
+    def own(self) -> Any:
+        """The selected scheme's config, its [tdpa.<scheme>] (e.g. common.channel.energy.EnergyConfig)."""
+        return dict(self.params)[self.scheme]
+
+    def setting(self, path: str) -> Any:
+        """A value by its path below [tdpa]: a key of its own ("enabled") or of a scheme ("energy.shortage")."""
+        scheme, _, key = path.rpartition(".")
+        return getattr(dict(self.params)[scheme] if scheme else self, key)
 
     def k_pos_matrix(self, n: int) -> np.ndarray:
         """K_pos as an (n, n) matrix [1/s]."""
@@ -279,9 +282,14 @@ class TdpaSection:
 
 
 def variant_of(tdpa: TdpaSection) -> str:
-    """The variant whose switches (VARIANT_SETTINGS) ``tdpa`` has, else ``CUSTOM``."""
-    return next((v for v in VARIANTS if all(getattr(tdpa, k) == on for k, on in VARIANT_SETTINGS[v].items())),
-                CUSTOM)
+    """The variant whose switches (VARIANT_SETTINGS) ``tdpa`` has, else ``CUSTOM``: [tdpa]'s own, and of
+    the schemes' switches only the selected scheme's (a wave run has no shortage augmentation)."""
+    def applies(path: str) -> bool:
+        scheme = path.rpartition(".")[0]
+        return not scheme or scheme == tdpa.scheme
+
+    return next((v for v in VARIANTS if all(tdpa.setting(k) == on for k, on in VARIANT_SETTINGS[v].items()
+                                            if applies(k))), CUSTOM)
 
 
 # The LinkSection keys that combine with a spec; the spec's words stand for all the others.
@@ -295,15 +303,15 @@ class LinkSection:
     delay_ms: float = field(default=0.0, metadata=doc("ms", ">= 0, finite", "Base one-way delay."))
     jitter_ms: float = field(default=0.0, metadata=doc("ms", ">= 0, finite", "Delay jitter, drawn from distribution."))
     distribution: str = field(default="uniform", metadata=doc(
-        "—", _one_of(DISTRIBUTIONS), '"uniform": delay ± jitter; the others: standard deviation jitter '
+        "—", one_of(DISTRIBUTIONS), '"uniform": delay ± jitter; the others: standard deviation jitter '
         "(netem/delay.py)."))
     loss_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", 'Random loss (loss_model "random").'))
     order: str = field(default="keep", metadata=doc(
-        "—", _one_of(ORDERS), '"keep": packets leave in order (netem with a pfifo child); "reorder": jitter may '
+        "—", one_of(ORDERS), '"keep": packets leave in order (netem with a pfifo child); "reorder": jitter may '
         "reorder them (netem's own tfifo)."))
     delay_corr_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Correlation of successive delays."))
     loss_model: str = field(default="random", metadata=doc(
-        "—", _one_of(LOSS_MODELS), '"random": loss_pct with loss_corr_pct; "gemodel" (Gilbert-Elliott) and '
+        "—", one_of(LOSS_MODELS), '"random": loss_pct with loss_corr_pct; "gemodel" (Gilbert-Elliott) and '
         '"state" (4-state Markov) take loss_args.'))
     loss_corr_pct: float = field(default=0.0, metadata=doc("%", "[0, 100]", "Correlation of random loss."))
     loss_args: tuple[float, ...] = field(default=(), metadata=doc(
@@ -323,7 +331,7 @@ class LinkSection:
     overhead_bytes: int = field(default=0, metadata=doc(
         "bytes", ">= 0", "Per-packet overhead counted by the rate."))
     schedule: str = field(default="", metadata=doc(
-        "—", _one_of(("",) + LINK_SCHEDULES), 'A time-varying base delay: "sine" (mean ± amplitude over '
+        "—", one_of(("",) + LINK_SCHEDULES), 'A time-varying base delay: "sine" (mean ± amplitude over '
         'schedule_period_s) or "sharp" (the second paper\'s sharply varying delay, a seeded walk); "": none.'))
     schedule_mean_ms: float = field(default=0.0, metadata=doc(
         "ms", ">= schedule_amplitude_ms (with a schedule)", "The schedule's mean delay."))
@@ -342,13 +350,13 @@ class LinkSection:
         "—", "true, false", "Wrap the trace around at its end."))
 
     def __post_init__(self) -> None:
-        _positive(self.delay_ms, "delay_ms", allow_zero=True)
-        _positive(self.jitter_ms, "jitter_ms", allow_zero=True)
-        _choice(self.distribution, DISTRIBUTIONS, "distribution")
-        _choice(self.order, ORDERS, "order")
-        _choice(self.loss_model, LOSS_MODELS, "loss_model")
+        positive(self.delay_ms, "delay_ms", allow_zero=True)
+        positive(self.jitter_ms, "jitter_ms", allow_zero=True)
+        choice(self.distribution, DISTRIBUTIONS, "distribution")
+        choice(self.order, ORDERS, "order")
+        choice(self.loss_model, LOSS_MODELS, "loss_model")
         if self.schedule:
-            _choice(self.schedule, LINK_SCHEDULES, "schedule")
+            choice(self.schedule, LINK_SCHEDULES, "schedule")
             if not 0 <= self.schedule_amplitude_ms <= self.schedule_mean_ms:
                 raise ConfigError("schedule_amplitude_ms must lie in [0, schedule_mean_ms]")
         for key in ("delay_corr_pct", "loss_corr_pct", "duplicate_pct", "duplicate_corr_pct", "reorder_pct",
@@ -359,7 +367,7 @@ class LinkSection:
             raise ConfigError("loss_args are percentages in [0, 100]")
         if self.loss_model != "random" and not self.loss_args:
             raise ConfigError(f"loss_model '{self.loss_model}' needs loss_args, e.g. [1, 10] for gemodel p r")
-        _positive(self.rate_bps, "rate_bps", allow_zero=True)
+        positive(self.rate_bps, "rate_bps", allow_zero=True)
         if self.reorder_gap < 0 or self.overhead_bytes < 0:
             raise ConfigError("reorder_gap and overhead_bytes must be >= 0")
         if not 0.0 <= self.loss_pct <= 100.0:
@@ -398,12 +406,12 @@ class FaultSection:
     * replay: at at_s, copies of what ``link`` delivered in the last duration_ms [ms] arrive again.
     """
 
-    kind: str = field(default="", metadata=doc("—", _one_of(FAULT_KINDS), "What the fault does (above); required."))
+    kind: str = field(default="", metadata=doc("—", one_of(FAULT_KINDS), "What the fault does (above); required."))
     at_s: float = field(default=0.0, metadata=doc("s", ">= 0, finite", "The virtual time it starts at."))
     node: str = field(default="", metadata=doc(
-        "—", f'{_one_of(FAULT_NODES)} for kill and freeze; "" for the others', "The node it hits."))
+        "—", f'{one_of(FAULT_NODES)} for kill and freeze; "" for the others', "The node it hits."))
     link: str = field(default="", metadata=doc(
-        "—", f'{_one_of(FAULT_LINKS)} for the others; "" for kill and freeze',
+        "—", f'{one_of(FAULT_LINKS)} for the others; "" for kill and freeze',
         '"up": robot -> cloud, "down": cloud -> robot, or "both".'))
     duration_ms: float = field(default=0.0, metadata=doc(
         "ms", "kill: 0; the others: > 0 and finite (blackout: inf = to the end)",
@@ -413,14 +421,14 @@ class FaultSection:
         "as a new process with a new session id."))
 
     def __post_init__(self) -> None:
-        _choice(self.kind, FAULT_KINDS, "kind")
-        _positive(self.at_s, "at_s", allow_zero=True)
+        choice(self.kind, FAULT_KINDS, "kind")
+        positive(self.at_s, "at_s", allow_zero=True)
         if self.kind in ("kill", "freeze"):
-            _choice(self.node, FAULT_NODES, "node")
+            choice(self.node, FAULT_NODES, "node")
             if self.link:
                 raise ConfigError(f"link = '{self.link}': a {self.kind} fault names a node, not a link")
         else:
-            _choice(self.link, FAULT_LINKS, "link")
+            choice(self.link, FAULT_LINKS, "link")
             if self.node:
                 raise ConfigError(f"node = '{self.node}': a {self.kind} fault names a link, not a node")
         if self.kind == "kill":
@@ -449,13 +457,18 @@ class Scenario:
     netem: NetemSection = field(default_factory=NetemSection)
     faults: tuple[FaultSection, ...] = ()
     variant: str = field(default="modified", init=False, metadata=doc(
-        "—", _one_of(VARIANTS), "Named [tdpa] switches (table below) that fill the ones the file's [tdpa] "
+        "—", one_of(VARIANTS), "Named [tdpa] switches (table below) that fill the ones the file's [tdpa] "
         "leaves out; `--variant` sets them over the file's instead. A run reports the variant its switches "
         f'match, else "{CUSTOM}".'))
     source: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "variant", variant_of(self.tdpa))  # frozen: the one write, at construction
+        plugin = controllers()[self.controller.name]
+        missing = [c for c in CHANNEL_SCHEMES[self.tdpa.scheme].requires if c not in plugin.provides]
+        if missing:
+            raise ConfigError(f"tdpa.scheme = '{self.tdpa.scheme}' needs the controller's {', '.join(missing)}, "
+                              f"which controller '{plugin.name}' does not provide")
         if self.tdpa.drift_compensation:
             # Schur check without the model: a full matrix is checked here, a diagonal per entry.
             k = np.asarray(self.tdpa.k_pos, dtype=float)
@@ -547,19 +560,41 @@ def _coerce(tp: Any, value: Any, key: str) -> Any:
 
 
 def build(cls: type, data: Mapping[str, Any], *, prefix: str = "") -> Any:
-    """Build dataclass ``cls`` from ``data``, rejecting unknown keys with a close-match suggestion."""
+    """Build dataclass ``cls`` from ``data``, rejecting unknown keys with a close-match suggestion. A class
+    with a ``from_table(data, prefix)`` classmethod builds itself: a section that holds plugins' keys."""
+    if hasattr(cls, "from_table"):
+        return cls.from_table(data, prefix)
+    return _build_fields(cls, data, prefix=prefix)
+
+
+def _keys(cls: type) -> list[str]:
+    """The keys of a table of ``cls``: its fields but ``source`` and the plugins' (built by from_table)."""
+    return [f.name for f in dataclasses.fields(cls) if f.name != "source" and not f.metadata.get("plugins")]
+
+
+def _build_fields(cls: type, data: Mapping[str, Any], *, prefix: str, **built: Any) -> Any:
+    """``cls`` from ``data``, whose keys must be among :func:`_keys`, and the fields ``built`` already."""
     hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls) if f.name != "source"]
+    names = _keys(cls)
     for key in data:
         if key not in names:
-            hint = difflib.get_close_matches(key, names, n=1)
-            extra = f"; did you mean '{prefix}{hint[0]}'?" if hint else ""
-            raise ConfigError(f"unknown key '{prefix}{key}'{extra} (valid: {', '.join(prefix + n for n in names)})")
+            raise _unknown_key(key, prefix, names)
     kwargs = {k: _coerce(hints[k], v, f"{prefix}{k}") for k, v in data.items()}
     try:
-        return cls(**kwargs)
+        return cls(**kwargs, **built)
     except ConfigError as exc:  # section checks name their field; add where the section sits
         raise ConfigError(f"{prefix}{exc}") from None
+
+
+def _unknown_key(key: str, prefix: str, names: list[str], elsewhere: Mapping[str, str] | None = None,
+                 whose: str = "") -> ConfigError:
+    """``prefix + key`` is none of ``names``: the error, with a close match among them and ``elsewhere``
+    (a key -> its whole path in another table), and the valid ones (as ``whose`` keys, when given)."""
+    paths = {**(elsewhere or {}), **{n: prefix + n for n in names}}
+    hint = difflib.get_close_matches(key, list(paths), n=1)
+    extra = f"; did you mean '{paths[hint[0]]}'?" if hint else ""
+    valid = f"{whose} keys: {', '.join(names)}" if whose else f"valid: {', '.join(prefix + n for n in names)}"
+    return ConfigError(f"unknown key '{prefix}{key}'{extra} ({valid})")
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -567,7 +602,7 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     key, sep, raw = text.partition("=")
     key = key.strip()
     if not sep or not key or any(not part for part in key.split(".")):
-        raise ConfigError(f"--set '{text}': expected KEY=VALUE, e.g. tdpa.eta=0.5 or netem.up.delay_ms=20")
+        raise ConfigError(f"--set '{text}': expected KEY=VALUE, e.g. tdpa.energy.eta=0.5 or netem.up.delay_ms=20")
     try:
         value = tomllib.loads(f"v = {raw.strip()}")["v"]
     except tomllib.TOMLDecodeError:
@@ -583,6 +618,16 @@ def _set(tree: dict[str, Any], path: list[str], value: Any) -> None:
             raise ConfigError(f"--set {'.'.join(path)}: '{part}' is a value, not a table")
         node = child
     node[path[-1]] = value
+
+
+def _has(tree: Mapping[str, Any], path: list[str]) -> bool:
+    """Whether ``tree`` holds a value at ``path``."""
+    node: Any = tree
+    for part in path:
+        if not isinstance(node, Mapping) or part not in node:
+            return False
+        node = node[part]
+    return True
 
 
 def resolve_source(name_or_path: str) -> Path:
@@ -623,11 +668,11 @@ def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: l
     chosen = variant if variant is not None else named
     if chosen is not None:
         chosen = _coerce(str, chosen, "variant")
-        _choice(chosen, VARIANTS, "variant")
-        own = tree.get("tdpa") if variant is None else None  # the file's switches hold against its own variant
+        choice(chosen, VARIANTS, "variant")
         for key, value in VARIANT_SETTINGS[chosen].items():
-            if not (isinstance(own, dict) and key in own):
-                _set(tree, ["tdpa", key], value)
+            path = ["tdpa", *key.split(".")]
+            if variant is not None or not _has(tree, path):  # the file's switches hold against its own variant
+                _set(tree, path, value)
     for key, value in sets:
         if key != ["variant"]:
             _set(tree, key, value)

@@ -1,4 +1,5 @@
-"""docs/CONFIG.md, rendered from the scenario dataclasses' field metadata (:func:`common.config.doc`).
+"""docs/CONFIG.md, rendered from the scenario dataclasses' field metadata (:func:`common.schema.doc`),
+with a table per plugin config (each channel scheme's subtable, each controller's keys) from the registries.
 
 ``tdpa config-doc`` prints it, ``--out FILE`` writes it, ``--check FILE`` says whether FILE is stale.
 The output depends on the code only: no dates, no paths of this machine.
@@ -29,6 +30,7 @@ class Table:
     cls: type
     keys: tuple[dataclasses.Field, ...]
     intro: tuple[str, ...]  # docstrings, the outer container's first
+    when: str = ""  # the condition under which a plugin's keys apply, e.g. 'name = "cartesian_pd"'
 
 
 def _sub_table(tp: Any) -> tuple[type | None, bool]:
@@ -44,12 +46,14 @@ def _sub_table(tp: Any) -> tuple[type | None, bool]:
 def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = False,
            intro: tuple[str, ...] = ()) -> list[Table]:
     """Every table of the scenario file in field order; sibling tables of one class (netem.up, netem.down)
-    share one Table, and a container without keys of its own (NetemSection) hands its docstring down."""
+    share one Table, and a container without keys of its own (NetemSection) hands its docstring down. A
+    section holding plugins' keys (``plugin_tables``) is followed by a table per plugin."""
     hints = typing.get_type_hints(cls)
     keys: list[dataclasses.Field] = []
     groups: dict[tuple[type, bool], list[str]] = {}
     for f in dataclasses.fields(cls):
-        if f.name == "source":  # where the scenario came from, not a key (build() leaves it out too)
+        # source: where the scenario came from; plugins: the plugins' configs, in tables of their own
+        if f.name == "source" or f.metadata.get("plugins"):
             continue
         sub, sub_array = _sub_table(hints[f.name])
         if sub is None:
@@ -58,6 +62,9 @@ def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = F
             groups.setdefault((sub, sub_array), []).append(f.name)
     intro = intro + ((inspect.cleandoc(cls.__doc__),) if paths != ("",) else ())
     out = [Table(paths, array, cls, tuple(keys), intro)] if keys else []
+    for subtable, when, config in cls.plugin_tables() if hasattr(cls, "plugin_tables") else ():
+        out.append(Table(tuple(f"{p}.{subtable}" if subtable else p for p in paths), False, config,
+                         tuple(dataclasses.fields(config)), (inspect.cleandoc(config.__doc__),), when))
     for (sub, sub_array), names in groups.items():
         sub_paths = tuple(f"{p}.{n}" if p else n for n in names for p in paths)
         out += tables(sub, sub_paths, sub_array, () if keys else intro)
@@ -93,7 +100,9 @@ def _row(cells: list[str]) -> str:
 
 def _key_rows(table: Table) -> list[str]:
     hints = typing.get_type_hints(table.cls)
-    variant_keys = {k for s in VARIANT_SETTINGS.values() for k in s} if table.paths == ("tdpa",) else set()
+    # the variant switches among this table's keys: "energy.shortage" is the key shortage of [tdpa.energy]
+    variant_keys = {k.rpartition(".")[2] for s in VARIANT_SETTINGS.values() for k in s
+                    if f"tdpa.{k}".rpartition(".")[0] == table.paths[0]}
     rows = [_row(list(COLUMNS)), _row(["---"] * len(COLUMNS))]
     for f in table.keys:
         meaning = f.metadata["meaning"] + (" Set by `variant`." if f.name in variant_keys else "")
@@ -112,7 +121,8 @@ def _variant_rows() -> list[str]:
 def _heading(table: Table) -> str:
     if table.paths == ("",):
         return "Top-level keys"
-    return " / ".join(f"`[[{p}]]`" if table.array else f"`[{p}]`" for p in table.paths)
+    heading = " / ".join(f"`[[{p}]]`" if table.array else f"`[{p}]`" for p in table.paths)
+    return f"{heading} with `{table.when}`" if table.when else heading
 
 
 def render() -> str:

@@ -12,15 +12,18 @@ import numpy as np
 from common.config import Scenario
 from common.envelope import Security
 from common.channel import Port
+from common.histogram import Histogram
 from common.realtime import enter_loop
+from common.recorder import LogOptions, Recorder
 from common.scheduler import FixedRateScheduler
 from common.receiver import Receiver
-from common.runlog import LogStream, RunLog
-from common.summary import PASSIVITY_TOL_J, write_summary
+from common.status import InPlaceFile
+from common.summary import PASSIVITY_TOL_J, summary_json
 from common.udp_endpoint import UdpEndpoint
 
 
 NO_CLEAN_EXIT = "no clean exit: the process crashed or was killed (this is its start-up summary)"
+RUNNING = "no clean exit yet: running (this summary is rewritten every 5 s; a kill -9 leaves the last)"
 
 
 def packets(endpoint: UdpEndpoint, rx: Receiver) -> dict:
@@ -42,22 +45,41 @@ def tell_mismatch(node: str, rx: Receiver, told: bool) -> bool:
     return told
 
 
-def rtt_ms(samples_ns: np.ndarray) -> dict:
-    """p50/p99 of the round trips [ms] measured from the echo fields (our own clock only)."""
-    if samples_ns.size == 0:
+def rtt_ms(samples_ns: Histogram) -> dict:
+    """p50/p99 of the round trips [ms] measured from the echo fields (our own clock only), over the run."""
+    if not samples_ns.total:
         return {"p50": None, "p99": None, "samples": 0}
-    ms = samples_ns / 1e6
-    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)), "samples": int(ms.size)}
+    return {"p50": samples_ns.percentile(50) / 1e6, "p99": samples_ns.percentile(99) / 1e6,
+            "samples": samples_ns.total}
 
 
-def success_rate(fresh: np.ndarray, window: int = 100) -> dict:
-    """libfranka's ``control_command_success_rate``: the share of cycles with a fresh command,
-    overall and in the worst ``window``-cycle window. ``fresh``: one bool per cycle of the session."""
-    if fresh.size == 0:
-        return {"overall": 0.0, "worst_window": 0.0, "window_cycles": window}
-    f = fresh.astype(float)
-    worst = float(np.convolve(f, np.ones(window), "valid").min() / window) if f.size >= window else float(f.mean())
-    return {"overall": float(f.mean()), "worst_window": worst, "window_cycles": window}
+class SuccessRate:
+    """libfranka's ``control_command_success_rate`` in constant memory: :meth:`add` one bool per cycle
+    of the session (a fresh command or not); the share of fresh cycles overall and in the worst
+    ``window``-cycle window."""
+
+    def __init__(self, window: int = 100) -> None:
+        self.window = window
+        self.cycles = self.fresh = 0
+        self._ring = np.zeros(window, dtype=bool)
+        self._in_window = 0  # fresh cycles among the last ``window``
+        self.worst = window  # the fewest fresh cycles of any full window
+
+    def add(self, fresh: bool) -> None:
+        i = self.cycles % self.window
+        self._in_window += int(fresh) - int(self._ring[i])
+        self._ring[i] = fresh
+        self.cycles += 1
+        self.fresh += fresh
+        if self.cycles >= self.window and self._in_window < self.worst:
+            self.worst = self._in_window
+
+    def figures(self) -> dict:
+        if not self.cycles:
+            return {"overall": 0.0, "worst_window": 0.0, "window_cycles": self.window}
+        overall = self.fresh / self.cycles
+        worst = self.worst / self.window if self.cycles >= self.window else overall
+        return {"overall": overall, "worst_window": worst, "window_cycles": self.window}
 
 
 def port_figures(port: Port, side: int) -> dict:
@@ -74,37 +96,82 @@ def port_figures(port: Port, side: int) -> dict:
             f"w{side}_cut_J": port.e_cut}
 
 
+def robot_figures(port: Port, safe_mode: dict, success: SuccessRate, limits: dict) -> dict:
+    """The robot's figures, one schema in the robot node's summary and in lockstep's ``robot``: the
+    command success rate over the session's cycles, ``safe_mode`` (RobotCore.safe_mode_summary), the
+    port's :func:`port_figures` and the plant's ``limits``."""
+    return {"command_success_rate": success.figures(), "safe_mode": safe_mode, **port_figures(port, 1), **limits}
+
+
+def cloud_figures(port: Port, robot_link: dict) -> dict:
+    """The cloud's figures, one schema in the cloud node's summary and in lockstep's ``cloud``:
+    ``robot_link`` (CloudCore.link_summary) and the port's :func:`port_figures`."""
+    return {"robot_link": robot_link, **port_figures(port, 2)}
+
+
 def identity(node: str, scenario: Scenario, security: Security, session: int) -> dict:
     """The fields that name a node's run in its summaries: node, scenario, variant, security."""
     return {"node": node, "scenario": scenario.scenario.name, "variant": scenario.variant,
             "security": {"mode": security.mode, "session": f"{session:016x}"}}
 
 
-def start_outputs(out: Path, log: RunLog, summary: dict) -> LogStream:
-    """Before the loop: a start-up ``summary.json`` that says the run has not ended cleanly (a kill -9
-    leaves it), and the streamed ``log.part``. ``summary``: the node's :func:`identity`."""
+SUMMARY_EVERY_NS = 5_000_000_000  # a running node rewrites its summary.json this often [ns]
+
+
+class LiveSummary:
+    """A node's ``summary.json``: written at the start (it says the run has not ended: a kill -9
+    leaves it), rewritten every ``SUMMARY_EVERY_NS`` while the run goes on, so a long run can be
+    watched (``watch cat OUT/robot/summary.json``), and written at the end. Rewritten in place
+    (common/status.py, :class:`~common.status.InPlaceFile`), from the loop's slack."""
+
+    def __init__(self, out: Path, ident: dict) -> None:
+        self.file = InPlaceFile(out / "summary.json")
+        self.started = {"pid": os.getpid(), "started_unix_s": time.time()}
+        self.next_ns = 0
+        self.file.write(summary_json({**ident, "ended": NO_CLEAN_EXIT, **self.started}))
+
+    def due(self, now_ns: int) -> bool:
+        return now_ns >= self.next_ns
+
+    def write(self, now_ns: int, summary: dict) -> None:
+        """The summary so far, said to be of a run still going."""
+        self.file.write(summary_json({**summary, "ended": RUNNING, **self.started}))
+        self.next_ns = now_ns + SUMMARY_EVERY_NS
+
+    def close(self, summary: dict) -> None:
+        """The final summary."""
+        self.file.write(summary_json(summary))
+        self.file.close()
+
+
+def begin_loop(out: Path, n_dof: int, ident: dict, sched: FixedRateScheduler, rt_priority: int | None,
+               cpu: int | None, log: LogOptions) -> tuple[Recorder, LiveSummary, dict]:
+    """Everything between a node's set-up and its first cycle: the start-up summary, the recorder that
+    streams the log to ``out/log/`` as ``log`` says, the real-time policy (:func:`common.realtime.enter_loop`), the 'ready' file a launcher waits for, the
+    first deadline. Returns the recorder, the live summary and the policy that took effect."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "log.npz").unlink(missing_ok=True)  # a folder reused: never leave an older complete log
-    write_summary(out / "summary.json", {**summary, "ended": NO_CLEAN_EXIT, "pid": os.getpid(),
-                                         "started_unix_s": time.time()})
-    return LogStream(log, out / "log.part")
-
-
-def begin_loop(out: Path, log: RunLog, ident: dict, sched: FixedRateScheduler, rt_priority: int | None,
-               cpu: int | None) -> tuple[LogStream, dict]:
-    """Everything between a node's set-up and its first cycle: the start-up outputs, the real-time
-    policy (:func:`common.realtime.enter_loop`), the 'ready' file a launcher waits for, the first
-    deadline. Returns the log stream and the policy that took effect."""
-    stream = start_outputs(out, log, ident)
+    (out / "log.npz").unlink(missing_ok=True)  # a folder of an earlier version reused: never leave its log
+    live = LiveSummary(out, ident)
+    recorder = Recorder(n_dof, folder=out, options=log)
     realtime = enter_loop(sched, rt_priority, cpu)
     (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
     sched.start()
-    return stream, realtime
+    return recorder, live, realtime
 
 
-def write_outputs(out: Path, log: RunLog, summary: dict, stream: LogStream) -> None:
-    """``out/log.npz`` and the final ``out/summary.json``; the streamed ``log.part`` goes."""
-    out.mkdir(parents=True, exist_ok=True)
-    log.save(out / "log.npz")
-    stream.close(remove=True)
-    write_summary(out / "summary.json", summary)
+def log_figures(recorder: Recorder) -> dict:
+    """``log`` of a node summary: the rows on disk, every how many cycles, and why it stopped early."""
+    return {"rows": recorder.on_disk, "every_cycles": recorder.every, "stopped": recorder.failed or None}
+
+
+class LogWarning:
+    """Says once on stderr that the log stopped (a full disk, its size limit): the run goes on."""
+
+    def __init__(self, node: str) -> None:
+        self.node = node
+        self.told = False
+
+    def check(self, recorder: Recorder) -> None:
+        if recorder.failed and not self.told:
+            print(f"{self.node}: {recorder.failed}", file=sys.stderr)
+            self.told = True

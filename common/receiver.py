@@ -10,7 +10,8 @@ a command computed for an earlier robot process is never applied.
 
 Configuration: a frame whose digest (common/shared_config.py) is not ours comes from a peer that runs
 another scheme, robot or period; it is dropped as ``config_mismatch`` before it can start a session,
-and ``mismatch`` names what differs, once.
+and ``mismatch`` names what differs, once; ``refused`` says the last ``take`` dropped one, so the node
+can tell its peer (a misconfigured peer learns of it from our packets' digest in turn).
 
 Loss is hold-last; a packet older than the newest seen (by seq) is stale and not applied. Nothing here
 raises on bad input.
@@ -89,6 +90,7 @@ class Receiver:
         self.counters = RxCounters()
         self.last_error = ""
         self.mismatch = ""  # what differs from the first peer whose configuration did (empty: none)
+        self.refused = False  # the last take dropped a frame of a peer configured otherwise
         self._first_seq = -1
         self._session_fresh = self._session_stale = 0
         self._lost_before = 0  # lost in earlier peer sessions
@@ -97,6 +99,7 @@ class Receiver:
         best = None
         c = self.counters
         own = self.envelope.session
+        self.refused = False
         for data in inbox:
             c.received += 1
             frame = self.envelope.open(data)
@@ -105,6 +108,7 @@ class Receiver:
                 continue
             if frame.config != self.envelope.config:
                 self._drop("config_mismatch", "the peer's configuration differs")
+                self.refused = True
                 if not self.mismatch:
                     self.mismatch = describe(self.envelope.config, frame.config, ROLE_NAMES[self.envelope.role],
                                              ROLE_NAMES[self.envelope.peer_role])

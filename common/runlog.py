@@ -1,140 +1,156 @@
-"""The run log: every step's signals in preallocated arrays, saved as ``log.npz``.
+"""The run log: every cycle's record on disk, one ``.npy`` file per field, written in bounded memory.
 
-Open it with ``np.load("log.npz")`` (one array per field, first axis = step) or with pandas via
-:func:`to_dataframe`. Shapes: ``n`` = joints, vectors of positions are world-frame (3,).
+A run folder's log is ``OUT/log/<field>.npy``, one file per field of :data:`common.records.FIELDS`
+(units, shapes and which node owns each: docs/SUMMARIES.md), first axis the row. Any numpy opens a
+field alone, lazily: ``np.load("OUT/log/q_r.npy", mmap_mode="r")``. :func:`load` reads them all, as
+memory maps, and :func:`to_dataframe` gives pandas a table.
 
-The real-time nodes also stream the log while they run (:class:`LogStream`): new rows are appended
-to ``log.part`` every ``flush_every`` rows, so a crash or ``kill -9`` loses at most that many. A clean
-end writes ``log.npz`` and removes ``log.part``; :func:`load` reads either.
-
-``log.part`` format: one JSON header line (``format``, ``n_dof``, ``fields`` with their shapes), then
-chunks of ``u64 rows`` followed by each block of that many rows, float64 little-endian: the scalars
-as one (rows, len(SCALARS)) block, then every vector field in the header's order. A chunk cut short
-by a kill is ignored. A corrupt or foreign file raises :class:`~common.errors.ConfigError` naming it.
+:class:`ColumnWriter` appends rows to the files and, after each append, rewrites every file's header
+with its new row count. So the files are complete ``.npy`` files after every append: a ``kill -9``
+leaves every row up to the last append, and a write that fails (a full disk) leaves every row up to
+the one before. The recorder (common/recorder.py) appends every ``FLUSH_EVERY_ROWS`` rows from a
+small window in memory. A failed write stops the log, not the run: :attr:`ColumnWriter.failed` says
+why, and the node reports it. A corrupt or foreign log raises :class:`~common.errors.ConfigError`
+naming it; a ``log.npz`` of an earlier version is still read.
 """
 
 from __future__ import annotations
 
-import json
 import os
+import struct
 import zipfile
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from common.errors import ConfigError, LocalError
+from common.errors import ConfigError
+from common.records import FIELDS
 
-# field -> per-step shape ("n" = joints). Units in the comments.
-FIELDS: dict[str, tuple[int | str, ...]] = {
-    "t": (),  # [s] simulation / node time
-    "t_clock": (),  # [s] the host's monotonic clock (real runs; = t in lockstep), to merge node logs
-    "q_r": ("n",), "dq_r": ("n",),  # robot [rad], [rad/s]
-    "q_c": ("n",), "dq_c": ("n",),  # cloud virtual robot [rad], [rad/s]
-    "q_rd": ("n",),  # robot position as last received by the cloud [rad]
-    "tau_c": ("n",),  # torque computed by the cloud at this step [N·m]
-    "tau_d": ("n",),  # torque as received by the robot (hold-last) [N·m]
-    "tau_r": ("n",),  # torque after the robot PC, without gravity [N·m]
-    "alpha": (), "beta": (),  # PC coefficients
-    "E1_in": (), "E1_out": (), "E1_diss": (), "S1": (), "W1": (),  # robot port [J]
-    "E2_in": (), "E2_out": (), "E2_diss": (), "S2": (), "W2": (),  # cloud port [J]
-    "E_obs": (),  # observed channel energy, eq. 9 [J]
-    "x_ref": (3,), "x_r": (3,), "x_c": (3,),  # reference, real and cloud tool position [m]
-    "drift": (),  # |q_c - q_rd| [rad]
-    "f_contact": (),  # normal contact force on the tool [N]
-}
+LOG_DIR = "log"  # a run folder's log, one file per field
+FLUSH_EVERY_ROWS = 100  # rows per append: what a kill -9 may lose at most (0.1 s at 1 kHz)
+READ_CHUNK_ROWS = 1 << 18  # rows a reader takes at once (262 s at 1 kHz, 170 MB of a 7-joint log)
+_MAGIC = b"\x93NUMPY\x01\x00"
+_HEADER = 128  # bytes of our .npy headers, fixed so that a row count can be rewritten in place
 
 
-SCALARS: tuple[str, ...] = tuple(name for name, shape in FIELDS.items() if shape == ())
+def _shape(shape: tuple[int | str, ...], n_dof: int) -> tuple[int, ...]:
+    return tuple(n_dof if d == "n" else int(d) for d in shape)
 
 
 class RunLog:
-    """Preallocated per-step arrays; ``save`` keeps the first ``steps`` rows.
-
-    Write a vector with ``log.arrays[name][k] = value`` and all scalars of a step at once with
-    ``log.scalars[k] = (...)`` in the order of :data:`SCALARS` (one store instead of fifteen: the
-    lockstep loop is hot). ``log.arrays`` holds every field, scalars as views of ``log.scalars``.
-    """
+    """Rows of every field in arrays preallocated for ``capacity`` rows (NaN until written)."""
 
     def __init__(self, capacity: int, n_dof: int) -> None:
         self.capacity = capacity
         self.n_dof = n_dof
-        self.scalars = np.full((capacity, len(SCALARS)), np.nan)
-        self.arrays: dict[str, np.ndarray] = {}
-        for name, shape in FIELDS.items():
-            if shape == ():
-                self.arrays[name] = self.scalars[:, SCALARS.index(name)]
-            else:
-                self.arrays[name] = np.full((capacity, *(n_dof if d == "n" else d for d in shape)), np.nan)
-        self.steps = 0
-
-    def save(self, path: Path) -> Path:
-        """Write ``path`` (npz) with the recorded rows."""
-        np.savez_compressed(path, **{k: v[: self.steps] for k, v in self.arrays.items()})
-        return path
+        self.arrays = {name: np.full((capacity, *_shape(shape, n_dof)), np.nan) for name, shape in FIELDS.items()}
 
 
-PART_FORMAT = "tdpa-runlog-1"
-FLUSH_EVERY_ROWS = 100  # rows per chunk of log.part: what a kill -9 may lose at most
+def _header(rows: int, shape: tuple[int, ...]) -> bytes:
+    text = f"{{'descr': '<f8', 'fortran_order': False, 'shape': {(rows, *shape)!r}, }}".encode()
+    return _MAGIC + struct.pack("<H", _HEADER - 10) + text.ljust(_HEADER - 11) + b"\n"
 
 
-class LogStream:
-    """Appends ``log``'s new rows to ``path`` (``log.part``); call :meth:`due` every step.
+class ColumnWriter:
+    """Appends rows to ``folder/<field>.npy`` for every field; ``max_bytes``: stop past this much data.
 
-    One ``writev`` system call per chunk, from the loop's slack after the cycle's work: the rows are
-    in the kernel's page cache once it returns, which is what survives a killed process.
+    ``rows``: the rows every file holds; ``failed``: why the log stopped ("" while it goes on).
     """
 
-    def __init__(self, log: RunLog, path: Path, *, flush_every: int = FLUSH_EVERY_ROWS) -> None:
-        if flush_every < 1:
-            raise LocalError(f"flush_every must be >= 1 rows, got {flush_every}")
-        self.log = log
-        self.path = Path(path)
-        self.flush_every = flush_every
-        self.written = 0
-        self._vectors = [name for name, shape in FIELDS.items() if shape != ()]
-        header = {"format": PART_FORMAT, "n_dof": log.n_dof,
-                  "fields": {name: [log.n_dof if d == "n" else d for d in shape] for name, shape in FIELDS.items()}}
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-        os.write(self._fd, (json.dumps(header) + "\n").encode())
+    def __init__(self, folder: Path, n_dof: int, *, max_bytes: float = float("inf")) -> None:
+        self.folder = Path(folder)
+        self.shapes = {name: _shape(shape, n_dof) for name, shape in FIELDS.items()}
+        self.row_bytes = 8 * sum(int(np.prod(s)) for s in self.shapes.values())
+        self.max_bytes = max_bytes
+        self.rows = 0
+        self.failed = ""
+        self._fds: dict[str, int] = {}
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            for name, shape in self.shapes.items():
+                fd = os.open(self.folder / f"{name}.npy", os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+                self._fds[name] = fd
+                os.write(fd, _header(0, shape))
+        except OSError as exc:
+            self._fail(f"cannot create the log in {self.folder}: {exc.strerror}")
 
-    def due(self) -> None:
-        """Flush if ``flush_every`` rows are waiting."""
-        if self.log.steps - self.written >= self.flush_every:
-            self.flush()
+    def _fail(self, reason: str) -> None:
+        self.failed = reason
+        self.close()
 
-    def flush(self) -> None:
-        a, b = self.written, min(self.log.steps, self.log.capacity)
-        if b <= a or self._fd < 0:
+    def append(self, blocks: dict[str, list[np.ndarray]]) -> None:
+        """Append the same rows to every field: ``blocks[name]`` is a list of C-contiguous segments of
+        its rows (a window's rows may wrap around), in order."""
+        if self.failed:
             return
-        blocks = [np.uint64(b - a).tobytes(), self.log.scalars[a:b]]
-        blocks += [self.log.arrays[name][a:b] for name in self._vectors]
-        views = [memoryview(x).cast("B") for x in blocks]
-        done = os.writev(self._fd, views)
-        rest = b"".join(views)[done:] if done < sum(v.nbytes for v in views) else b""
-        while rest:  # a short write (a signal, a full disk): the rest in order, or an OSError
-            rest = rest[os.write(self._fd, rest):]
-        self.written = b
+        rows = sum(len(seg) for seg in blocks["t"])
+        if (self.rows + rows) * self.row_bytes > self.max_bytes:
+            self._fail(f"the log reached its limit of {self.max_bytes / 1e9:g} GB at row {self.rows}; "
+                       "the run goes on without it")
+            return
+        try:
+            for name, fd in self._fds.items():
+                for seg in blocks[name]:
+                    data = memoryview(seg).cast("B")
+                    while data:  # a short write (a signal, a full disk): the rest, or an OSError
+                        data = data[os.write(fd, data):]
+            for name, fd in self._fds.items():  # only once every field holds the rows
+                os.pwrite(fd, _header(self.rows + rows, self.shapes[name]), 0)
+        except OSError as exc:
+            self._fail(f"writing the log failed at row {self.rows} ({exc.strerror}); the run goes on without it")
+            return
+        self.rows += rows
 
-    def close(self, *, remove: bool) -> None:
-        """Flush and close; ``remove`` deletes the file (the complete ``log.npz`` is written)."""
-        if self._fd >= 0:
-            self.flush()
-            os.close(self._fd)
-            self._fd = -1
-        if remove:
-            self.path.unlink(missing_ok=True)
+    def close(self) -> None:
+        for fd in self._fds.values():
+            os.close(fd)
+        self._fds = {}
 
 
-def _read_bytes(path: Path) -> bytes:
+def _log_dir(path: Path) -> Path | None:
+    """The folder of a log's ``.npy`` files in ``path`` (a run folder or the log folder), else None."""
+    for folder in (path / LOG_DIR, path):
+        if (folder / "t.npy").is_file():
+            return folder
+    return None
+
+
+def _load_columns(folder: Path) -> dict[str, np.ndarray]:
+    arrays: dict[str, np.ndarray] = {}
+    for name in FIELDS:
+        path = folder / f"{name}.npy"
+        if not path.is_file():
+            raise ConfigError(f"{folder}: not a tdpa run log (no {name}.npy)")
+        try:
+            arrays[name] = np.load(path, mmap_mode="r")
+        except (OSError, ValueError, SyntaxError) as exc:  # a torn header, or not a .npy at all
+            raise ConfigError(f"{path}: not a readable .npy file ({exc})") from None
+    rows = min(len(a) for a in arrays.values())  # a kill between two fields' appends: the rows all hold
+    return {name: a[:rows] for name, a in arrays.items()}
+
+
+def load(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a run's log into a dict of arrays, memory-mapped (read when used): a run folder, its
+    ``log`` folder, or a ``log.npz`` of an earlier version. A log that is missing, corrupt or not a
+    tdpa run log (one without every field of :data:`FIELDS`) raises ConfigError naming it."""
+    path = Path(path)
+    if path.is_dir():
+        folder = _log_dir(path)
+        if folder is not None:
+            return _load_columns(folder)
+        path = path / "log.npz"
+        if not path.exists():
+            raise ConfigError(f"{path.parent}: no run log (no {LOG_DIR}/ of .npy files)")
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such file")
+    if not zipfile.is_zipfile(path):  # np.load would also take a .npy or a pickle
+        raise ConfigError(f"{path}: not a run log (a run folder, its {LOG_DIR}/ folder, or a log.npz)")
     try:
-        return path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read the run log: {exc.strerror}") from None
-
-
-def _check_fields(path: Path, arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """``arrays`` if they hold every field of :data:`FIELDS`, else a ConfigError naming ``path``."""
+        with np.load(path) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):  # a torn or altered archive
+        raise ConfigError(f"{path}: a corrupt log.npz") from None
     missing = [name for name in FIELDS if name not in arrays]
     if missing:
         raise ConfigError(f"{path}: not a tdpa run log (no {', '.join(missing[:3])}"
@@ -142,70 +158,17 @@ def _check_fields(path: Path, arrays: dict[str, np.ndarray]) -> dict[str, np.nda
     return arrays
 
 
-def load_part(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a ``log.part`` (a streamed log, e.g. of a killed node) into a dict of arrays."""
-    path = Path(path)
-    raw = _read_bytes(path)
-    not_ours = ConfigError(f"{path}: not a {PART_FORMAT} file (a node's streamed log.part)")
-    try:
-        end = raw.index(b"\n")
-        header = json.loads(raw[:end])
-    except ValueError:  # no header line, or not JSON (UnicodeDecodeError is a ValueError too)
-        raise not_ours from None
-    if not isinstance(header, dict) or header.get("format") != PART_FORMAT:
-        raise not_ours
-    try:
-        shapes = {str(name): tuple(int(d) for d in shape) for name, shape in header["fields"].items()}
-    except (KeyError, TypeError, ValueError, AttributeError):
-        raise not_ours from None
-    if any(d < 1 for shape in shapes.values() for d in shape):
-        raise not_ours
-    scalars = [n for n, sh in shapes.items() if sh == ()]
-    vectors = [n for n, sh in shapes.items() if sh != ()]
-    row_floats = len(scalars) + sum(int(np.prod(shapes[n])) for n in vectors)
-    chunks: dict[str, list[np.ndarray]] = {n: [] for n in shapes}
-    pos = end + 1
-    while pos + 8 <= len(raw):
-        rows = int(np.frombuffer(raw, dtype="<u8", count=1, offset=pos)[0])
-        size = rows * row_floats * 8
-        if pos + 8 + size > len(raw):
-            break  # the last chunk was cut short
-        flat = np.frombuffer(raw, dtype="<f8", count=rows * row_floats, offset=pos + 8)
-        block = flat[: rows * len(scalars)].reshape(rows, len(scalars))
-        for i, n in enumerate(scalars):
-            chunks[n].append(block[:, i])
-        at = rows * len(scalars)
-        for n in vectors:
-            k = rows * int(np.prod(shapes[n]))
-            chunks[n].append(flat[at:at + k].reshape(rows, *shapes[n]))
-            at += k
-        pos += 8 + size
-    arrays = {n: np.concatenate(c) if c else np.zeros((0, *shapes[n])) for n, c in chunks.items()}
-    return _check_fields(path, arrays)
+def rows_of(path: str | Path) -> int:
+    """How many rows a run's log holds, from its headers only."""
+    return len(load(path)["t"])
 
 
-def load(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a run's log into a dict of arrays: a ``log.npz``, a ``log.part``, or a run folder (its
-    ``log.npz``, else the ``log.part`` a killed node left). A file that is missing, corrupt or not a
-    tdpa run log (one without every field of :data:`FIELDS`) raises ConfigError naming it."""
-    path = Path(path)
-    if path.is_dir() or (path.suffix == ".npz" and not path.exists()):
-        folder = path if path.is_dir() else path.parent
-        path = folder / "log.npz" if (folder / "log.npz").exists() else folder / "log.part"
-        if not path.exists():
-            raise ConfigError(f"{folder}: no log.npz or log.part")
-    if path.suffix == ".part":
-        return load_part(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such file")
-    if not zipfile.is_zipfile(path):  # np.load would also take a .npy or a pickle
-        raise ConfigError(f"{path}: not a log.npz (not a numpy .npz archive)")
-    try:
-        with np.load(path) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):  # a torn or altered archive
-        raise ConfigError(f"{path}: a corrupt log.npz") from None
-    return _check_fields(path, arrays)
+def chunks(arrays: dict[str, np.ndarray], rows: int = READ_CHUNK_ROWS):
+    """The log's rows in order, ``rows`` at a time, each chunk a dict of arrays (read from disk when
+    the log is memory-mapped)."""
+    n = len(arrays["t"])
+    for start in range(0, n, rows):
+        yield {name: np.asarray(a[start:start + rows]) for name, a in arrays.items()}
 
 
 def to_dataframe(path: str | Path):  # -> pandas.DataFrame; pandas is optional
@@ -215,8 +178,9 @@ def to_dataframe(path: str | Path):  # -> pandas.DataFrame; pandas is optional
     cols: dict[str, np.ndarray] = {}
     for name, arr in load(path).items():
         if arr.ndim == 1:
-            cols[name] = arr
+            cols[name] = np.asarray(arr)
         else:
             for i in range(arr.shape[1]):
-                cols[f"{name}_{i}"] = arr[:, i]
+                cols[f"{name}_{i}"] = np.asarray(arr[:, i])
     return pd.DataFrame(cols)
+

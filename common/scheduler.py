@@ -1,7 +1,8 @@
 """The fixed-rate scheduler of the real-time nodes (docs/ARCHITECTURE.md, "Timing").
 
 Absolute deadlines (``next += period``, never ``sleep(period)``): it sleeps until ``spin_ns`` before
-the deadline, then spins. Every cycle's period and compute time go into a preallocated ring buffer.
+the deadline, then spins. Every cycle's period error and compute time go into fixed-size histograms
+(common/histogram.py), so the percentiles cover every cycle of a run of any length in constant memory.
 A cycle that starts more than half a period after its deadline is *missed*; when a cycle overruns by
 whole periods, each skipped slot is missed too and the schedule stays on its grid (no burst to catch
 up). libfranka stops after 20 consecutive missed cycles; the caller treats that as fatal.
@@ -16,22 +17,22 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-import numpy as np
-
 from common.errors import LocalError
+from common.histogram import Histogram
 
+HISTOGRAM_BITS = 50  # values up to 2**50 ns (13 days) at 0.1 %, 340 kB a histogram
 SPIN_FIFO_NS = 80_000  # under SCHED_FIFO a sleep wakes within tens of us: spin less, share the CPUs
 
 
 class FixedRateScheduler:
-    """period_ns [ns]; capacity: cycles kept for the percentiles (counters are exact beyond it)."""
+    """period_ns [ns]: the period; spin_ns [ns]: how long before a deadline the sleep stops and the spin begins."""
 
-    def __init__(self, period_ns: int = 1_000_000, *, capacity: int = 600_000, spin_ns: int = 200_000,
+    def __init__(self, period_ns: int = 1_000_000, *, spin_ns: int = 200_000,
                  clock: Callable[[], int] = time.monotonic_ns,
                  sleep: Callable[[float], None] = time.sleep,
                  cpu_clock: Callable[[], int] = time.thread_time_ns) -> None:
-        if period_ns <= 0 or capacity <= 0 or not 0 <= spin_ns < period_ns:
-            raise LocalError(f"bad scheduler settings: period_ns={period_ns}, capacity={capacity}, spin_ns={spin_ns}")
+        if period_ns <= 0 or not 0 <= spin_ns < period_ns:
+            raise LocalError(f"bad scheduler settings: period_ns={period_ns}, spin_ns={spin_ns}")
         self.period = period_ns
         self.spin = spin_ns
         self.clock = clock
@@ -39,9 +40,8 @@ class FixedRateScheduler:
         self.cpu_clock = cpu_clock
         self._cpu_start = 0
         self.off_cpu_max_ns = 0  # the longest wall-minus-CPU time of one cycle's work
-        self._starts = np.zeros(capacity, dtype=np.int64)
-        self._compute = np.zeros(capacity, dtype=np.int64)
-        self.capacity = capacity
+        self.period_error = Histogram(max_bits=HISTOGRAM_BITS)  # |start - previous start - period| [ns]
+        self.compute = Histogram(max_bits=HISTOGRAM_BITS)  # each cycle's work [ns]
         self.cycles = 0
         self.missed = 0
         self.consecutive_missed = 0
@@ -77,8 +77,9 @@ class FixedRateScheduler:
         else:
             self.consecutive_missed = 0
         self.deadline = deadline + self.period
+        if self.cycles:
+            self.period_error.record(abs(now - self._start - self.period))
         self._start = now
-        self._starts[self.cycles % self.capacity] = now
         self._cpu_start = self.cpu_clock()
         return now
 
@@ -94,22 +95,18 @@ class FixedRateScheduler:
         off_cpu = wall - (self.cpu_clock() - self._cpu_start)
         if off_cpu > self.off_cpu_max_ns:
             self.off_cpu_max_ns = off_cpu
-        self._compute[self.cycles % self.capacity] = wall
+        self.compute.record(wall)
         self.cycles += 1
 
     def stats(self) -> dict:
-        """``loop`` figures of a node summary: period error and compute time [us], misses."""
-        n = min(self.cycles, self.capacity)
-        order = np.arange(self.cycles - n, self.cycles) % self.capacity
-        starts = self._starts[order]
-        err = np.abs(np.diff(starts) - self.period) / 1e3 if n > 1 else np.zeros(1)
-        comp = self._compute[order] / 1e3 if n else np.zeros(1)
+        """``loop`` figures of a node summary over every cycle: period error and compute time [us], misses."""
+        err, comp = self.period_error, self.compute
         return {
             "cycles": self.cycles,
-            "period_error_us": {"p50": float(np.percentile(err, 50)), "p99": float(np.percentile(err, 99)),
-                                "p999": float(np.percentile(err, 99.9)), "max": float(err.max())},
-            "compute_us": {"p50": float(np.percentile(comp, 50)), "p99": float(np.percentile(comp, 99)),
-                           "max": float(comp.max()), "off_cpu_max": self.off_cpu_max_ns / 1e3},
+            "period_error_us": {"p50": err.percentile(50) / 1e3, "p99": err.percentile(99) / 1e3,
+                                "p999": err.percentile(99.9) / 1e3, "max": err.max / 1e3},
+            "compute_us": {"p50": comp.percentile(50) / 1e3, "p99": comp.percentile(99) / 1e3,
+                           "max": comp.max / 1e3, "off_cpu_max": self.off_cpu_max_ns / 1e3},
             "missed_deadlines": self.missed,
             "max_consecutive_missed": self.max_consecutive_missed,
         }

@@ -49,7 +49,7 @@ class SharedConfig:
         from common.channel import SCHEMES
 
         t = scenario.tdpa
-        shared = SCHEMES[t.scheme].shared(t, n_dof)
+        shared = SCHEMES[t.scheme].shared(t.own, n_dof)  # only the selected scheme's parameters
         return cls(t.scheme, n_dof, int(round(scenario.scenario.ts_s * 1e6)),
                    _hash4(scenario.model_path().read_bytes()),
                    _hash4(json.dumps(shared, sort_keys=True).encode()))

@@ -48,18 +48,41 @@ def share(part: int, whole: int) -> float | None:
     return part / whole if whole > 0 else None
 
 
+class InPlaceFile:
+    """A small file rewritten whole by one ``pwrite`` at offset 0, padded with spaces to the longest
+    record so far, so no bytes of an older one remain (JSON allows the trailing spaces)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self._size = RECORD_BYTES
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+
+    def write(self, data: bytes) -> bool:
+        """Replace the content by ``data`` (ending in a newline); False if the write failed (a full disk)."""
+        self._size = max(self._size, len(data))  # a longer record once: pad every later one to it
+        try:
+            os.pwrite(self._fd, data[:-1].ljust(self._size - 1) + b"\n", 0)
+        except OSError:
+            return False
+        return True
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.close(self._fd)
+            self._fd = -1
+
+
 class StatusFile:
     """Writes ``path`` once a second from a real-time loop; :meth:`due` is the loop's only per-cycle
     cost. A previous run's file is replaced at once by an empty one (no status yet)."""
 
     def __init__(self, path: Path) -> None:
-        self.path = Path(path)
+        self.file = InPlaceFile(path)
+        self.path = self.file.path
         self.next_ns = 0  # the first cycle writes one
         self.seq = 0
-        self._size = RECORD_BYTES
         self._counts: dict[str, int] = {}
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
 
     def due(self, now_ns: int) -> bool:
         """True in the first cycle at or after the next whole second of the host clock ``now_ns`` [ns]."""
@@ -76,15 +99,9 @@ class StatusFile:
         ``t_clock_s`` [s], the cycle's host-clock time, in place of the previous one."""
         self.seq += 1
         data = json.dumps({"seq": self.seq, **status, "t_clock_s": now_ns * 1e-9, "seq_end": self.seq}).encode()
-        self._size = max(self._size, len(data) + 1)  # a longer record once: pad every later one to it
-        try:
-            os.pwrite(self._fd, data.ljust(self._size - 1) + b"\n", 0)
-        except OSError:
-            pass  # a full disk: the launcher shows "—", the run goes on
+        self.file.write(data + b"\n")  # a full disk: the launcher shows "—", the run goes on
         self.next_ns = (now_ns // PERIOD_NS + 1) * PERIOD_NS
 
     def close(self) -> None:
         """Close the file; it keeps the last status."""
-        if self._fd >= 0:
-            os.close(self._fd)
-            self._fd = -1
+        self.file.close()

@@ -11,7 +11,6 @@ thin real-time shell around them.
 from __future__ import annotations
 
 import heapq
-from collections import deque
 import json
 import select
 import socket
@@ -19,9 +18,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-import numpy as np
-
 from common.errors import EnvironmentFailure, RemoteError, TdpaError
+from common.histogram import Histogram
 from common.udp_endpoint import (MAX_DATAGRAM, SO_TIMESTAMPNS, STAMP_SPACE, enlarge_receive_buffer, kernel_stamp_ns,
                                  resolve)
 from netem.link import Link
@@ -29,7 +27,6 @@ from netem.spec import parse_spec
 
 SPIN_NS = 150_000  # spin this long before a release instead of trusting select's timeout
 SPIN_FIFO_NS = 120_000  # under SCHED_FIFO wake-ups are faster, but on a VM still ~100 us late
-KEEP_SAMPLES = 600_000  # per direction: ten minutes at 1 kHz, so an endless run stays bounded
 
 
 @dataclass
@@ -38,18 +35,15 @@ class DirectionStats:
     sent: int = 0
     dropped: int = 0
     send_errors: int = 0
-    # the last KEEP_SAMPLES of each, for the percentiles; the counters above are exact
-    delays_us: deque = field(default_factory=lambda: deque(maxlen=KEEP_SAMPLES))  # release - arrival [us]
-    lateness_us: deque = field(default_factory=lambda: deque(maxlen=KEEP_SAMPLES))  # release - due [us]
+    # every packet's, in fixed memory (common/histogram.py): the percentiles cover the whole run
+    delays_us: Histogram = field(default_factory=Histogram)  # release - arrival [us]
+    lateness_us: Histogram = field(default_factory=Histogram)  # release - due [us]
 
     def summary(self) -> dict:
-        d = np.asarray(self.delays_us or [0])
-        late = np.asarray(self.lateness_us or [0])
+        d, late = self.delays_us, self.lateness_us
         return {"in": self.received, "out": self.sent, "dropped": self.dropped, "send_errors": self.send_errors,
-                "delay_ms": {"p50": float(np.percentile(d, 50)) / 1e3, "p99": float(np.percentile(d, 99)) / 1e3,
-                             "max": float(d.max()) / 1e3},
-                "release_lateness_us": {"p50": float(np.percentile(late, 50)),
-                                        "p99": float(np.percentile(late, 99)), "max": float(late.max())}}
+                "delay_ms": {"p50": d.percentile(50) / 1e3, "p99": d.percentile(99) / 1e3, "max": d.max / 1e3},
+                "release_lateness_us": {"p50": late.percentile(50), "p99": late.percentile(99), "max": float(late.max)}}
 
 
 class UdpShim:
@@ -130,8 +124,8 @@ class UdpShim:
             except OSError:  # the peer is not up (yet): a loss, as on a real network
                 st.send_errors += 1
             t = time.monotonic_ns()
-            st.delays_us.append((t - arrival) // 1000)
-            st.lateness_us.append((t - release) // 1000)
+            st.delays_us.record((t - arrival) // 1000)
+            st.lateness_us.record((t - release) // 1000)
 
     def run(self, *, until_ns: int | None, stop: Callable[[], bool]) -> None:
         """Forward until ``until_ns`` (monotonic) or until ``stop()`` returns true."""

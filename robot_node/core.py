@@ -4,7 +4,7 @@ Per step (docs/ARCHITECTURE.md, "The robot side, step by step"): hold-last comma
 ``eta*ts*dq^T D dq``, impedance PC ``tau_r = tau_d - alpha*dq_r``, then one state packet. Given the
 actuators' torque limits (``tau_bounds``), the observer books ``clip(tau_d)``, the torque the motors
 can apply, and the PC's damping stays within the limits; the balance is bounded by ``w_max`` of the
-port (``tdpa.robot_w_max_J``), so a burst of late packets cannot release more than that at once.
+port (``tdpa.energy.robot_w_max_J``), so a burst of late packets cannot release more than that at once.
 
 Session and safety, as a small state machine:
 
@@ -38,8 +38,9 @@ from common.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payloa
 from common.config import Scenario
 from common.envelope import ROLE_ROBOT, Envelope, Security
 from common.errors import ConfigError
-from common.channel import SCHEMES, RobotSide
+from common.channel import SCHEMES, Port, RobotSide
 from common.receiver import Receiver
+from common.records import RobotRecord
 from common.shared_config import SharedConfig
 from common.state_machine import StateMachine
 
@@ -65,11 +66,13 @@ TRANSITIONS: dict[tuple[RobotState, RobotEvent], RobotState] = {
 
 class RobotStep(NamedTuple):
     """tau: torque to apply without gravity [N·m], shape (n,); outbox: datagrams to send; fresh: a
-    fresh command arrived this cycle (what a carrier records, without reading the receiver)."""
+    fresh command arrived this cycle (what a carrier records, without reading the receiver);
+    record: what the core did, for the run log."""
 
     tau: np.ndarray
     outbox: list[bytes]
     fresh: bool
+    record: RobotRecord
 
 
 class RobotCore:
@@ -112,7 +115,7 @@ class RobotCore:
         r = scenario.robot
         if len(r.safe_damping_nms) not in (1, n):
             raise ConfigError(f"robot.safe_damping_nms needs 1 or {n} values, got {len(r.safe_damping_nms)}")
-        return cls(n_dof=n, ts_s=ts, side=SCHEMES[t.scheme].robot(t, n, ts, damping), security=security,
+        return cls(n_dof=n, ts_s=ts, side=SCHEMES[t.scheme].robot(t, t.own, n, ts, damping), security=security,
                    session=session, config=SharedConfig.of(scenario, n).digest(),
                    safe_damping=np.asarray(r.safe_damping_nms), safe_after=r.safe_after_cycles)
 
@@ -161,7 +164,12 @@ class RobotCore:
                                                     flow, q)), seq=self.seq, peer=self.cloud_session)
         self.seq += 1
         self.cycle += 1
-        return RobotStep(tau_r, [out], pkt is not None)
+        return RobotStep(tau_r, [out], pkt is not None, RobotRecord.of(self.side.tau_d, self.port))
+
+    def record(self, port: Port | None = None) -> RobotRecord:
+        """This cycle's record without a step (a frozen process); ``port``: the port whose figures to
+        log instead of ours (lockstep logs the session's, which outlives a killed process)."""
+        return RobotRecord.of(self.side.tau_d, port or self.port)
 
     def _new_session(self) -> None:
         """A command of a cloud session we were not in: the energies restart from zero."""
@@ -177,8 +185,3 @@ class RobotCore:
         return {"entered": len(entries), "exited": sum(e["event"] == "exit" for e in self.events),
                 "max_latency_cycles": max((e["latency_cycles"] for e in entries), default=0),
                 "in_safe_mode_at_end": self.state is RobotState.SAFE, "events": self.events}
-
-    def command_success_rate(self) -> float:
-        """Share of the session's cycles that received a fresh command (libfranka's success rate)."""
-        cycles = self.cycle - self.session_cycle if self.session_cycle >= 0 else 0
-        return self.fresh_cycles / cycles if cycles else 0.0

@@ -121,7 +121,7 @@ def floor_loop(duration_s: float, *, rt_priority: int | None, period_ns: int = 1
     from common.scheduler import FixedRateScheduler
 
     n = max(2, round(duration_s * 1e9 / period_ns))
-    sched = FixedRateScheduler(period_ns, capacity=n)
+    sched = FixedRateScheduler(period_ns)
     late = np.zeros(n, dtype=np.int64)
     missed_cycles = 0
     realtime = enter_loop(sched, rt_priority, None)
@@ -341,7 +341,7 @@ def _timed_stream(dest: tuple[str, int], recv_port: int, n: int, period_s: float
     thread = threading.Thread(target=receive, daemon=True)
     thread.start()
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sched = FixedRateScheduler(int(period_s * 1e9), capacity=n + 1)
+    sched = FixedRateScheduler(int(period_s * 1e9))
     sched.start()
     for _ in range(n):
         sched.wait()

@@ -59,11 +59,32 @@ def _variants(ctx: click.Context, param: click.Parameter, value: tuple[str, ...]
     return chosen
 
 
+_log_options = [
+    click.option("--log-every", type=click.IntRange(min=1), default=1, show_default=True,
+                 help="Log every N-th cycle (the t column says which)."),
+    click.option("--log-max-gb", type=click.FloatRange(min=0, min_open=True), default=float("inf"),
+                 help="Stop logging past this many GB of log, with a warning; control goes on (default: no limit)."),
+    click.option("--log-chunk-rows", type=click.IntRange(min=1), default=100, show_default=True,
+                 help="Rows per append to the log: what a kill -9 may lose at most."),
+]
+
+
+def _log(log_every: int, log_max_gb: float, log_chunk_rows: int):
+    from common.recorder import LogOptions
+
+    return LogOptions(every=log_every, chunk_rows=log_chunk_rows, max_bytes=log_max_gb * 1e9)
+
+
+def _log_args(log_every: int, log_max_gb: float, log_chunk_rows: int) -> list[str]:
+    """The same log options on a child's command line."""
+    return ["--log-every", str(log_every), "--log-max-gb", repr(log_max_gb), "--log-chunk-rows", str(log_chunk_rows)]
+
+
 @main.command(epilog="""\b
 Examples:
   tdpa sim planar-fig5 --variant baseline
   tdpa sim planar-fig5 --variant baseline,modified      # side by side
-  tdpa sim planar-fig5 --set netem.up.delay_ms=100 --set tdpa.eta=0.5 --out runs/eta05
+  tdpa sim planar-fig5 --set netem.up.delay_ms=100 --set tdpa.energy.eta=0.5 --out runs/eta05
   tdpa sim my-scenario.toml --seed 3""")
 @click.argument("scenario")
 @click.option("--variant", "variants", multiple=True, callback=_variants, metavar="|".join(VARIANTS),
@@ -76,11 +97,15 @@ Examples:
 @click.option("--seed", type=int, default=None, help="Seed of the channel models (default: the scenario's).")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/SCENARIO/VARIANT-seedN); with several variants, one subfolder each.")
+@_log_options[0]
+@_log_options[1]
+@_log_options[2]
 def sim(scenario: str, variants: list[str | None], overrides: tuple[str, ...], seed: int | None,
-        out: Path | None) -> None:
+        out: Path | None, log_every: int, log_max_gb: float, log_chunk_rows: int) -> None:
     """Run SCENARIO (a TOML file or a bundled preset) in deterministic lockstep simulation.
 
-    Writes OUT/summary.json and OUT/log.npz (open with numpy.load) and prints one line per run.
+    Writes OUT/summary.json and the log, OUT/log/ (one .npy per field; `tdpa_cloud`'s
+    common.runlog.load(OUT) reads it all), in bounded memory, and prints one line per run.
     A diverging run stops early and reports "stable": false; the exit code is still 0.
     """
     from tdpa.lockstep import simulate
@@ -94,7 +119,7 @@ def sim(scenario: str, variants: list[str | None], overrides: tuple[str, ...], s
             folder = Path("runs") / sc.scenario.name / f"{name}-seed{sc.scenario.seed}"
         else:
             folder = out / name if len(scenarios) > 1 else out
-        result = simulate(sc, out_dir=folder)
+        result = simulate(sc, out_dir=folder, log=_log(log_every, log_max_gb, log_chunk_rows))
         summaries.append(result.summary)
         click.echo(f"{one_line(result.summary)} -> {folder / 'summary.json'}")
         if line := faults_line(result.summary):
@@ -178,7 +203,7 @@ def _schemes(ctx: click.Context, param: click.Parameter, value: str) -> list[str
 Examples:
   tdpa sweep fr3-circle --rtt-ms 0,20,40,60,80,100,120,140,160,180,200,220,240 \\
       --variants no-tdpa,baseline,modified --seeds 3 --jobs 2 --out runs/sweep
-  tdpa sweep planar-fig5 --rtt-ms 0,100,200 --variants baseline,modified --set tdpa.eta=0.5
+  tdpa sweep planar-fig5 --rtt-ms 0,100,200 --variants baseline,modified --set tdpa.energy.eta=0.5
   tdpa sweep fr3-circle --rtt-ms 80,160 --presets 100±50ms,200±100ms,sharp-1500±1100ms \
       --schemes energy,wave --seeds 3""")
 @click.argument("scenario")
@@ -333,10 +358,11 @@ def _node_options(f):
         click.option("--bind", required=True, metavar="HOST:PORT", help="Local UDP address."),
         click.option("--peer", required=True, metavar="HOST:PORT", help="The other node's (or the shim's) address."),
         click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None,
-                     help="Seconds to run (default: until SIGINT/SIGTERM; the log keeps the last 600 s)."),
+                     help="Seconds to run (default: until SIGINT/SIGTERM; the log keeps every cycle)."),
         click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key."),
         click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
-                     help="Folder for log.npz and summary.json."),
+                     help="Folder for the log (OUT/log/, one .npy per field) and summary.json."),
+        *_log_options,
         click.option("--rt-priority", type=click.IntRange(1, 99), default=None,
                      help="SCHED_FIFO priority, where permitted, else SCHED_OTHER, noted in the summary "
                           "(default: robot 60, cloud 55; the shim runs at 50)."),
@@ -349,7 +375,7 @@ def _node_options(f):
 
 def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...],
               out: Path, rt_priority: int | None, no_rt: bool, cpu: int | None, key_file: Path | None,
-              insecure: bool, encrypt: bool) -> dict:
+              insecure: bool, encrypt: bool, log_every: int, log_max_gb: float, log_chunk_rows: int) -> dict:
     from common.shutdown import StopFlag
     from common.udp_endpoint import parse_address
 
@@ -363,7 +389,8 @@ def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | 
     stop = StopFlag().install()
     return run_node(sc, bind=bind_addr, peer=peer_addr, security=security,
                     duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
-                    rt_priority=None if no_rt else (rt_priority or _RT_PRIORITY[kind]), cpu=cpu)
+                    rt_priority=None if no_rt else (rt_priority or _RT_PRIORITY[kind]), cpu=cpu,
+                    log=_log(log_every, log_max_gb, log_chunk_rows))
 
 
 _RT_PRIORITY = {"robot": 60, "cloud": 55}  # the robot's loop first; the shim runs at 50
@@ -511,10 +538,13 @@ Examples:
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/SCENARIO-real); robot/, cloud/, netem/ below it.")
 @click.option("--quiet", is_flag=True, help="No status line while the run goes on.")
+@_log_options[0]
+@_log_options[1]
+@_log_options[2]
 @_security_options
 def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: str, base_port: int,
-        overrides: tuple[str, ...], out: Path | None, quiet: bool, key_file: Path | None, insecure: bool,
-        encrypt: bool) -> None:
+        overrides: tuple[str, ...], out: Path | None, quiet: bool, log_every: int, log_max_gb: float,
+        log_chunk_rows: int, key_file: Path | None, insecure: bool, encrypt: bool) -> None:
     """Launch the robot node, the cloud node and optionally the netem shim as OS processes on loopback.
 
     Waits for them, merges their logs, prints one report and writes OUT/run.png (the tool's paths,
@@ -540,9 +570,10 @@ def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: s
     if key_file is not None or insecure:
         _security(key_file, insecure, encrypt)  # a bad key file fails here, not in two children
     out = out or Path("runs") / f"{sc.scenario.name}-real"
+    log_args = _log_args(log_every, log_max_gb, log_chunk_rows)
     summary = launch(sc, scenario, list(overrides), base=base_port, duration=duration, out=out, netem=netem_spec,
                      backend=delay_backend, key_file=key_file, insecure=insecure, encrypt=encrypt,
-                     progress=None if quiet else sys.stdout)
+                     progress=None if quiet else sys.stdout, node_args=log_args)
     click.echo(run_report(out, summary))
     if summary["merged"]:
         from tdpa.plots import real_run_figure

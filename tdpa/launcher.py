@@ -3,8 +3,8 @@
 Ports from ``base``: robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing), and the
 shim's control socket P+4 (``tdpa netem set``). Without a shim the nodes talk directly. SIGINT or
 SIGTERM to the launcher is passed on as SIGTERM; every child finishes its log and summary. A child
-that dies without a clean exit (kill -9, a crash) keeps its start-up summary, which the launcher marks
-with the signal, and its streamed ``log.part``. While they run, the launcher may print one status line
+that dies without a clean exit (kill -9, a crash) keeps its last summary (written at the start and
+every 5 s), which the launcher marks with the signal, and its log to the last append (0.1 s). While they run, the launcher may print one status line
 a second from the nodes' ``status.json`` (tdpa/progress.py). Afterwards it merges the two logs (same
 host clock) into the run's tracking and passivity figures, on the lockstep definitions.
 
@@ -22,13 +22,13 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Sequence, TextIO
 
 from common.config import Scenario
 from common.envelope import Security
 from common.errors import EnvironmentFailure
 from common.keyfile import generate_key, write_key
-from common.node_report import NO_CLEAN_EXIT
+from common.node_report import NO_CLEAN_EXIT, RUNNING
 from common.summary import write_summary
 from tdpa.merge import merged_figures
 from tdpa.progress import watch
@@ -37,11 +37,12 @@ HOST = "127.0.0.1"
 
 
 def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
-                  netem: str | None, security_args: list[str]) -> dict[str, list[str]]:
+                  netem: str | None, security_args: list[str], node_args: Sequence[str] = ()) -> dict[str, list[str]]:
     """The command line of each child process (``netem``: the shim's spec, None for no shim;
-    ``security_args``: the nodes' --key-file / --encrypt / --insecure)."""
+    ``security_args``: the nodes' --key-file / --encrypt / --insecure; ``node_args``: more options of
+    both nodes, e.g. --log-every)."""
     me = [sys.executable, "-m", "tdpa"]
-    sets = [x for o in overrides for x in ("--set", o)] + security_args
+    sets = [x for o in overrides for x in ("--set", o)] + security_args + list(node_args)
     robot_peer = base + 2 if netem else base + 1
     cloud_peer = base + 3 if netem else base
     cmds = {
@@ -66,11 +67,11 @@ def mark_unclean_exit(summary_path: Path, exit_code: int | None) -> None:
     if not summary_path.is_file():
         return
     summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    if summary.get("ended") != NO_CLEAN_EXIT:
+    if summary.get("ended") not in (NO_CLEAN_EXIT, RUNNING):
         return
     how = (f"killed by {signal.Signals(-exit_code).name}" if exit_code is not None and exit_code < 0
            else f"exited with code {exit_code} before its clean end")
-    summary["ended"] = f"{how}: no clean exit; the log is the streamed log.part (at most the last 0.1 s lost)"
+    summary["ended"] = f"{how}: no clean exit; its log holds every row but at most the last 0.1 s"
     write_summary(summary_path, summary)
 
 
@@ -90,7 +91,7 @@ def _wait_ready(dirs: list[Path], procs: dict[str, subprocess.Popen], timeout_s:
 
 def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
            netem: str | None, backend: str = "shim", key_file: Path | None = None, insecure: bool = False,
-           encrypt: bool = False, progress: TextIO | None = None) -> dict[str, Any]:
+           encrypt: bool = False, progress: TextIO | None = None, node_args: Sequence[str] = ()) -> dict[str, Any]:
     """Start the children, wait for them, forward signals, merge the logs; return the run summary.
 
     backend "shim": the netem shim process carries the impairment; "tc": the kernel's netem on ``lo``,
@@ -119,7 +120,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
             temp_key = key_file = write_key(Path(name), key, overwrite=True)
         security_args = ["--key-file", str(key_file)] + (["--encrypt"] if encrypt else [])
     cmds = node_commands(scenario_arg, overrides, base=base, duration=duration, out=out,
-                         netem=None if use_tc else netem, security_args=security_args)
+                         netem=None if use_tc else netem, security_args=security_args, node_args=node_args)
     procs: dict[str, subprocess.Popen] = {}
     interrupted = []
 

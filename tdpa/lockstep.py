@@ -23,8 +23,11 @@ from cloud_node.core import CloudCore
 from common.config import Scenario
 from common.envelope import lockstep_security
 from common.errors import ConfigError
-from common.runlog import RunLog
-from common.summary import PASSIVITY_TOL_J, tracking_summary, write_summary
+from common.recorder import LogOptions, Recorder
+from common.records import PlantRecord
+from common.node_report import SuccessRate, cloud_figures, robot_figures
+from common.runlog import LOG_DIR, chunks
+from common.summary import PASSIVITY_TOL_J, TrackingStats, write_summary
 from netem.channel import VirtualChannel
 from netem.link import LinkModel
 from netem.spec import build_link
@@ -36,7 +39,7 @@ from tdpa.faults import DEAD, RUNNING, FaultPlan
 @dataclass
 class SimResult:
     summary: dict[str, Any]
-    log: RunLog
+    arrays: dict[str, np.ndarray]  # the log's rows (memory-mapped from out_dir/log/ when written there)
     out_dir: Path | None = None
     files: list[Path] = field(default_factory=list)
     robots: list[RobotCore] = field(default_factory=list)  # every robot process of the run, in order
@@ -44,7 +47,7 @@ class SimResult:
 
 
 def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel | None = None,
-             out_dir: Path | None = None, record: bool = True,
+             out_dir: Path | None = None, record: bool = True, log: LogOptions = LogOptions(),
              on_step: Callable[[int, RobotCore, CloudCore], None] | None = None) -> SimResult:
     """Run ``scenario`` to its end or to divergence.
 
@@ -52,7 +55,8 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     seeded from ``scenario.seed``. on_step(k, robot, cloud) is called after every step (tests).
     record=False skips the run log (benchmarks of the bare loop: robot, cloud, channel, codec); the
     summary's tracking and energy figures are then absent.
-    Writes ``log.npz`` and ``summary.json`` to ``out_dir`` when given. With faults, the summary's
+    With ``out_dir``, the log streams to ``out_dir/log/`` in bounded memory (a run of any length), as
+    ``log`` says, and ``summary.json`` is written there; without, the rows stay in memory. With faults, the summary's
     ``faults`` lists them with their steps and every node process with its session and events; the
     log's port energies are those of the session the robot process is in (:func:`_session_ports`).
     """
@@ -86,17 +90,13 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     up_link, down_link = (plan.up, plan.down) if plan else (up_ch, down_ch)
     r_state = c_state = RUNNING
     steps = sc.steps
-    log = RunLog(steps, plant.n)
-    a = log.arrays
-    scalars = log.scalars
-    log_q_r, log_dq_r, log_q_c, log_dq_c, log_q_rd = a["q_r"], a["dq_r"], a["q_c"], a["dq_c"], a["q_rd"]
-    log_tau_c, log_tau_d, log_tau_r = a["tau_c"], a["tau_d"], a["tau_r"]
-    log_x_ref, log_x_r, log_x_c = a["x_ref"], a["x_r"], a["x_c"]
+    recorder = (Recorder(plant.n, folder=out_dir, options=log) if out_dir is not None
+                else Recorder(plant.n, capacity=steps, options=log)) if record else None
+    success = SuccessRate()  # over the cycles of the robot process's session
     rp, cp = robot.port, cloud.port
     speed_limit = scenario.robot.max_joint_speed_rad_s
     ts_ns = int(round(ts * 1e9))
     diverged_reason = ""
-    x_ref0 = cloud.reference.at(0.0)[0]
     tau = np.zeros(plant.n)  # the torque the motors hold [N·m]
     wall0 = time.perf_counter()
     k = 0
@@ -109,6 +109,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
             if plan.robot.restarts_at(k):
                 robot = new_robot()
                 robots.append(robot)
+                success = SuccessRate()
             if plan.cloud.restarts_at(k):
                 cloud = new_cloud()
                 clouds.append(cloud)
@@ -126,7 +127,11 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
             for data in rs.outbox:
                 up_link.send(now, data)
             tau = rs.tau
-        elif r_state == DEAD:
+            if robot.session_cycle >= 0:
+                success.add(rs.fresh)
+        elif robot.session_cycle >= 0:  # a frozen or dead robot gets no command
+            success.add(False)
+        if r_state == DEAD:
             down_link.receive(now)  # at a closed port: lost
         if c_state == RUNNING:
             cs = cloud.step(now_ns=now, inbox=up_link.receive(now))
@@ -134,43 +139,32 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
                 down_link.send(now, data)
         elif c_state == DEAD:
             up_link.receive(now)
-        if record:
-            log_x_r[k] = plant.tool  # at q_r,k: sense() ran the kinematics
+        x_r = plant.tool if record else None  # at q_r,k: sense() ran the kinematics
         if r_state != DEAD:
             plant.apply(tau)  # a frozen robot's motors hold its last torque
-        if not record:
+        if recorder is None:
             continue
-
-        log_q_r[k] = q
-        log_dq_r[k] = dq
-        log_q_c[k] = cloud.q_c
-        log_dq_c[k] = cloud.dq_c
-        log_q_rd[k] = cloud.q_rd
-        log_tau_c[k] = cloud.tau_c
-        log_tau_d[k] = robot.tau_d
-        log_tau_r[k] = tau
-        if cloud.started:
-            log_x_ref[k] = cloud.x_ref
-            log_x_c[k] = cloud.controller.x
-        else:
-            log_x_ref[k] = x_ref0
         if plan is not None:
             rp, cp = _session_ports(robot, cloud, robots, clouds)
-        d = cloud.q_c - cloud.q_rd
-        scalars[k] = (k * ts, k * ts, rp.coef, cp.coef,  # order of common.runlog.SCALARS
-                      rp.e_in, rp.e_out, rp.e_diss, rp.shortage, rp.w,
-                      cp.e_in, cp.e_out, cp.e_diss, cp.shortage, cp.w,
-                      rp.energy + cp.energy, math.sqrt(d.dot(d)), plant.contact_force())
-        log.steps = k + 1
+        # every node's record, even of a process that did not step (frozen or dead: what it holds)
+        recorder.row(k * ts, k * ts, PlantRecord(q, dq, tau, x_r, plant.contact_force()), robot.record(rp),
+                     cloud.record(cp), E_obs=rp.energy + cp.energy)
+        recorder.due()
         if on_step is not None:
             on_step(k, robot, cloud)
     wall = time.perf_counter() - wall0
     steps_run = k if diverged_reason else (k + 1 if steps else 0)
     sim_time = steps_run * ts
-    rows = {name: arr[: log.steps] for name, arr in a.items()}
-    tracking = tracking_summary(rows, evaluation_start_s=sc.evaluation_start_s,
-                                surface_z=scenario.reference.center[2] if scenario.reference.kind == "circle"
-                                else None) if record else {}
+    tracking: dict[str, Any] = {}
+    arrays: dict[str, np.ndarray] = {}
+    if recorder is not None:
+        recorder.close()
+        arrays = recorder.arrays()
+        stats = TrackingStats(evaluation_start_s=sc.evaluation_start_s,
+                              surface_z=scenario.reference.center[2] if scenario.reference.kind == "circle" else None)
+        for rows in chunks(arrays):  # in bounded memory: a streamed log is read back a chunk at a time
+            stats.add(rows)
+        tracking = stats.result()
     summary: dict[str, Any] = {
         "scenario": sc.name,
         "variant": scenario.variant,
@@ -182,19 +176,10 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         **tracking,
         "stable": not diverged_reason,
         "diverged": diverged_reason or None,
-        "w1_min_J": rp.w_min,
-        "w2_min_J": cp.w_min,
-        "pc_active_steps": {"robot": rp.active_steps, "cloud": cp.active_steps},
-        "command_success_rate": robot.command_success_rate(),
-        "safe_mode": robot.safe_mode_summary(),
-        "pc_gated_steps": {"robot": rp.gated_steps, "cloud": cp.gated_steps},
-        "gated_deficit_max_J": {"robot": rp.gated_deficit_max, "cloud": cp.gated_deficit_max},
-        "pc_limited_steps": rp.limited_steps,
-        "limited_deficit_max_J": rp.limited_deficit_max,
-        "w1_cut_J": rp.e_cut,
-        **plant.limit_figures(),
         "passivity_tol_J": PASSIVITY_TOL_J,
-        "robot_link": cloud.link_summary(),
+        # each node's figures, in the schema of its own summary (docs/SUMMARIES.md)
+        "robot": robot_figures(rp, robot.safe_mode_summary(), success, plant.limit_figures()),
+        "cloud": cloud_figures(cp, cloud.link_summary()),
         "packets": _packets(up_ch, down_ch, robots, clouds),
         "config": {"tdpa": asdict(scenario.tdpa), "reference": asdict(scenario.reference),
                    "netem": asdict(scenario.netem)},
@@ -203,11 +188,11 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         summary["faults"] = {"applied": plan.applied(), "up": plan.up.figures(), "down": plan.down.figures(),
                              "robot_processes": [_process(r, r.safe_mode_summary()) for r in robots],
                              "cloud_processes": [_process(c, c.link_summary()) for c in clouds]}
-    result = SimResult(summary, log, robots=robots, clouds=clouds)
+    result = SimResult(summary, arrays, robots=robots, clouds=clouds)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         result.out_dir = out_dir
-        result.files = [log.save(out_dir / "log.npz"), write_summary(out_dir / "summary.json", summary)]
+        result.files = [out_dir / LOG_DIR, write_summary(out_dir / "summary.json", summary)]
     return result
 
 

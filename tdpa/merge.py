@@ -14,26 +14,26 @@ from typing import Any
 
 import numpy as np
 
-from common.runlog import load
-from common.summary import tracking_summary
-
-CLOUD_FIELDS = ("q_c", "dq_c", "q_rd", "tau_c", "beta", "E2_in", "E2_out", "E2_diss", "S2", "W2",
-                "x_ref", "x_c", "drift")
+from common.records import CloudRecord
+from common.runlog import READ_CHUNK_ROWS, load
+from common.summary import TrackingStats
 
 
-def merged_rows(r: dict[str, np.ndarray], c: dict[str, np.ndarray]) -> dict[str, np.ndarray] | None:
-    """The robot's log ``r`` from the cloud's first session cycle on, each row with the cloud's
-    ``CLOUD_FIELDS`` of the latest cloud cycle at or before it (log ``c``) and the channel's
-    ``E_obs`` [J]; None without a session."""
-    started = np.isfinite(c["x_ref"][:, 0]) if len(c["t"]) else np.zeros(0, dtype=bool)
-    if not started.any() or not len(r["t"]):
-        return None
-    c = {k: v[started] for k, v in c.items()}
-    idx = np.searchsorted(c["t_clock"], r["t_clock"], side="right") - 1  # latest cloud cycle <= robot's
+def merged_rows(r: dict[str, np.ndarray], c: dict[str, np.ndarray], *, start: int = 0, stop: int | None = None,
+                step: int = 1) -> dict[str, np.ndarray] | None:
+    """Rows ``start:stop:step`` of the robot's log ``r`` from the cloud's first session cycle on, each
+    row with the fields the cloud owns (its :class:`~common.records.CloudRecord`) of the latest cloud
+    cycle at or before it (log ``c``) and the channel's ``E_obs`` [J]; None without a session. Only
+    those rows are read when the logs are memory-mapped (``c``'s clock is read whole)."""
+    if not len(c["t"]) or not np.isfinite(c["x_ref"][0, 0]) or not len(r["t"]):
+        return None  # a cloud logs from its session's first cycle on
+    rows = {k: np.asarray(v[start:stop:step]) for k, v in r.items()}
+    idx = np.searchsorted(c["t_clock"], rows["t_clock"], side="right") - 1  # latest cloud cycle <= robot's
     ok = idx >= 0
-    rows = {k: v[ok] for k, v in r.items()}
-    for name in CLOUD_FIELDS:
-        rows[name] = c[name][idx[ok]]
+    rows = {k: v[ok] for k, v in rows.items()}
+    idx = idx[ok]
+    for name in CloudRecord._fields:
+        rows[name] = np.asarray(c[name][idx]) if len(idx) else np.zeros((0, *c[name].shape[1:]))
     rows["E_obs"] = (rows["E1_in"] - rows["E1_out"] + rows["E1_diss"]
                      + rows["E2_in"] - rows["E2_out"] + rows["E2_diss"])
     return rows
@@ -41,10 +41,18 @@ def merged_rows(r: dict[str, np.ndarray], c: dict[str, np.ndarray]) -> dict[str,
 
 def merged_figures(robot_dir: Path, cloud_dir: Path, *, evaluation_start_s: float,
                    surface_z: float | None) -> dict[str, Any]:
-    """The run's tracking and passivity figures (common/summary.py) from the two nodes' folders."""
-    rows = merged_rows(load(robot_dir / "log.npz"), load(cloud_dir / "log.npz"))
-    if rows is None:
-        return {"merged": False, "reason": "no session: the cloud never received a state packet"}
+    """The run's tracking and passivity figures (common/summary.py) from the two nodes' folders, merged
+    a chunk of rows at a time: a run of any length in bounded memory."""
+    r, c = load(robot_dir), load(cloud_dir)
     # the evaluation window counts from the robot's first cycle, as lockstep counts from t = 0
-    return {"merged": True, "steps": len(rows["t"]),
-            **tracking_summary(rows, evaluation_start_s=evaluation_start_s, surface_z=surface_z)}
+    stats = TrackingStats(evaluation_start_s=evaluation_start_s, surface_z=surface_z)
+    steps = 0
+    for start in range(0, len(r["t"]), READ_CHUNK_ROWS):
+        rows = merged_rows(r, c, start=start, stop=start + READ_CHUNK_ROWS)
+        if rows is None:
+            return {"merged": False, "reason": "no session: the cloud never received a state packet"}
+        stats.add(rows)
+        steps += len(rows["t"])
+    if not steps:
+        return {"merged": False, "reason": "no session: the cloud never received a state packet"}
+    return {"merged": True, "steps": steps, **stats.result()}

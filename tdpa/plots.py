@@ -69,9 +69,9 @@ def run_figure(run_dirs: list[Path], path: Path) -> Path:
     """Fig. 8: per run (a column), the paths in the table plane, the height above the table, alpha and beta."""
     runs = []
     for d in run_dirs:
-        if not (d / "log.npz").is_file() or not (d / "summary.json").is_file():
-            raise ConfigError(f"{d}: not a run folder (needs log.npz and summary.json from `tdpa sim`)")
-        runs.append((load(d / "log.npz"), _sim_summary(d / "summary.json")))
+        if not (d / "summary.json").is_file():
+            raise ConfigError(f"{d}: not a run folder (needs the log and summary.json of `tdpa sim`)")
+        runs.append((load(d), _sim_summary(d / "summary.json")))
     fig, axes = plt.subplots(4, len(runs), figsize=(5.2 * len(runs), 11), squeeze=False)
     for col, (log, s) in enumerate(runs):
         ref = s.get("config", {}).get("reference", {})
@@ -105,13 +105,18 @@ def run_figure(run_dirs: list[Path], path: Path) -> Path:
     return path
 
 
+PLOT_ROWS = 200_000  # rows a figure draws at most
+
+
 def real_run_figure(out: Path, path: Path, *, scheme: str = "energy") -> Path:
     """A ``tdpa run``'s figure from OUT/robot's and OUT/cloud's logs, merged on the host clock as for
     the run's figures (:func:`tdpa.merge.merged_rows`). Left: the tool's paths in the plane it moved in
     most. Right, over the robot's time: the tracking error, alpha, beta, and the energies: the
     channel's E_obs with its passivity bound -(S1 + S2), and each port's balance W1, W2. The title
     comes from OUT/summary.json when there is one; ``scheme``: the TDPA scheme (the PCs' units)."""
-    rows = merged_rows(load(out / "robot"), load(out / "cloud"))
+    robot = load(out / "robot")
+    # a long run is drawn from every n-th row, at most PLOT_ROWS of them (the run's figures use every row)
+    rows = merged_rows(robot, load(out / "cloud"), step=max(1, -(-len(robot["t"]) // PLOT_ROWS)))
     if rows is None:
         raise ConfigError(f"{out}: nothing to plot, the cloud never received a state packet")
     run = json.loads((out / "summary.json").read_text(encoding="utf-8")) if (out / "summary.json").is_file() else {}

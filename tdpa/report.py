@@ -5,6 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 
+def figure(s: dict[str, Any], key: str) -> Any:
+    """A lockstep run's figure ``key``: the run's own, else its robot's (its port and limits)."""
+    return s[key] if key in s else s["robot"].get(key)
+
+
 def one_line(s: dict[str, Any]) -> str:
     """One line for one run."""
     state = "stable" if s["stable"] else f"UNSTABLE ({s['diverged']}) at {s['sim_time_s']:.3f} s"
@@ -22,7 +27,7 @@ def faults_line(s: dict[str, Any]) -> str:
     f = s.get("faults")
     if not f:
         return ""
-    sm, link = s["safe_mode"], s["robot_link"]
+    sm, link = s["robot"]["safe_mode"], s["cloud"]["robot_link"]
     return (f"  faults: {len(f['applied'])} applied; robot processes {len(f['robot_processes'])}, cloud processes "
             f"{len(f['cloud_processes'])}; robot safe mode entered {sm['entered']}, exited {sm['exited']}"
             f"{' (safe at the end)' if sm['in_safe_mode_at_end'] else ''}; cloud lost the robot {link['lost']} "
@@ -50,7 +55,7 @@ _ROWS = [
 def side_by_side(summaries: list[dict[str, Any]]) -> str:
     """A table, one column per run, for comparing variants."""
     head = ["", *(s["variant"] for s in summaries)]
-    rows = [head] + [[label, *(fmt(s[key]) for s in summaries)] for key, label, fmt in _ROWS]
+    rows = [head] + [[label, *(fmt(figure(s, key)) for s in summaries)] for key, label, fmt in _ROWS]
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     lines = ["  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths)))
              for r in rows]

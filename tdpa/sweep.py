@@ -18,6 +18,7 @@ from typing import Any, Callable
 from common.config import LinkSection, load_scenario
 from common.errors import ConfigError
 from common.summary import write_summary
+from tdpa.report import figure
 
 COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_error_m", "final_error_m",
            "alpha_max", "beta_max", "max_drift_rad", "final_drift_rad", "stable", "passivity_ok", "diverged",
@@ -92,10 +93,10 @@ def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
     out = runs_dir / spec.name if runs_dir is not None else None
     s = simulate(sc, out_dir=out).summary
     steps = max(s["steps"], 1)
-    row = {k: s.get(k) for k in COLUMNS}
+    row = {k: figure(s, k) for k in COLUMNS}
     row.update(network=spec.network, rtt_ms=spec.rtt_ms, variant=sc.variant, scheme=sc.tdpa.scheme, seed=spec.seed,
-               pc_robot_active_frac=s["pc_active_steps"]["robot"] / steps,
-               pc_cloud_active_frac=s["pc_active_steps"]["cloud"] / steps)
+               pc_robot_active_frac=s["robot"]["pc_active_steps"] / steps,
+               pc_cloud_active_frac=s["cloud"]["pc_active_steps"] / steps)
     return row
 
 

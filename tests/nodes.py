@@ -47,8 +47,8 @@ def wait_rows(folder: Path, rows: int, timeout_s: float = 60.0) -> int:
     """Wait until a running node's streamed log holds at least ``rows`` rows; return how many it holds."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        if (folder / "log.part").is_file():
-            have = len(runlog.load(folder)["t"])
+        if (folder / runlog.LOG_DIR / "t.npy").is_file():
+            have = runlog.rows_of(folder)
             if have >= rows:
                 return have
         time.sleep(0.05)

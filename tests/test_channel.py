@@ -13,7 +13,6 @@ from common.channel import SCHEMES, Scheme, register
 from common.channel.energy import EnergyCloudSide, EnergyRobotSide
 from common.config import load_scenario
 from common.envelope import lockstep_security
-from common.errors import ConfigError
 from common.passivity_port import PassivityPort
 from robot_node.core import RobotCore
 from tdpa.lockstep import simulate
@@ -24,7 +23,6 @@ class _Echo:
 
     def __init__(self, inner) -> None:
         self.inner, self.port, self.steps = inner, inner.port, 0
-        self.requires = getattr(inner, "requires", ())
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
@@ -41,8 +39,9 @@ class _Echo:
 @pytest.fixture
 def counting_scheme():
     energy = SCHEMES["energy"]
-    register(Scheme("counting", robot=lambda *a: _Echo(energy.robot(*a)), cloud=lambda *a: _Echo(energy.cloud(*a)),
-                    drift_method=energy.drift_method))
+    register(Scheme("counting", config=energy.config, robot=lambda *a: _Echo(energy.robot(*a)),
+                    cloud=lambda *a: _Echo(energy.cloud(*a)), drift_method=energy.drift_method,
+                    requires=energy.requires))
     yield "counting"
     del SCHEMES["counting"]
 
@@ -50,12 +49,14 @@ def counting_scheme():
 def test_a_registered_scheme_runs_in_both_cores_without_touching_them(planar, counting_scheme) -> None:
     short = dataclasses.replace(planar, scenario=dataclasses.replace(planar.scenario, duration_s=1.0))
     base = simulate(short)
-    sc = dataclasses.replace(short, tdpa=dataclasses.replace(short.tdpa, scheme=counting_scheme))
+    # its own config is the energy scheme's, with the preset's values
+    params = short.tdpa.params + ((counting_scheme, short.tdpa.own),)
+    sc = dataclasses.replace(short, tdpa=dataclasses.replace(short.tdpa, scheme=counting_scheme, params=params))
     steps = {}
     run = simulate(sc, on_step=lambda k, robot, cloud: steps.update(robot=robot.side.steps, cloud=cloud.side.steps))
     assert steps["robot"] > 800 and steps["cloud"] > 800  # every active step went through the plugin
-    for name, values in base.log.arrays.items():  # the energy scheme's arithmetic, through the plugin seam
-        assert np.array_equal(values, run.log.arrays[name], equal_nan=True), name
+    for name, values in base.arrays.items():  # the energy scheme's arithmetic, through the plugin seam
+        assert np.array_equal(values, run.arrays[name], equal_nan=True), name
 
 
 def test_the_bundled_schemes_build_their_own_sides(planar) -> None:
@@ -65,19 +66,3 @@ def test_the_bundled_schemes_build_their_own_sides(planar) -> None:
     assert isinstance(CloudCore.from_scenario(planar, sec, session=2).side, EnergyCloudSide)
     wave = load_scenario("planar-fig5", overrides=["tdpa.scheme=wave"])
     assert type(RobotCore.from_scenario(wave, np.array([0.1, 0.1]), sec, session=1).side).__name__ == "WaveRobotSide"
-
-
-def test_a_controller_without_what_the_scheme_reads_is_refused_when_the_core_is_built(planar) -> None:
-    class Bare:
-        x = np.zeros(3)
-
-        def compute(self, q, dq, x_ref, xd_ref):
-            return np.zeros(2)
-
-        def reset(self) -> None: ...
-
-    cloud = CloudCore.from_scenario(load_scenario("planar-fig5", overrides=["tdpa.scheme=wave"]),
-                                    lockstep_security(0), session=2)
-    with pytest.raises(ConfigError, match="lacks damping_matrix, which the WaveCloudSide needs"):
-        CloudCore(n_dof=2, ts_s=1e-3, side=cloud.side, drift=cloud.drift, controller=Bare(),
-                  reference=cloud.reference, security=lockstep_security(0), session=3, config=cloud.envelope.config)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import socket
 
+from common.runlog import rows_of
 from tdpa.cli import main
 
 
@@ -14,7 +15,7 @@ def test_sim_writes_summary_and_prints_one_line(runner, tmp_path) -> None:
     assert res.exit_code == 0, res.output
     assert len(res.output.strip().splitlines()) == 1 and "planar-fig5 [modified]" in res.output
     assert json.loads((tmp_path / "summary.json").read_text())["steps"] == 500
-    assert (tmp_path / "log.npz").is_file()
+    assert rows_of(tmp_path) == 500  # the log, on disk
 
 
 def test_sim_compares_variants_side_by_side(runner, tmp_path) -> None:
@@ -33,7 +34,7 @@ def test_diverging_run_exits_zero(runner, tmp_path) -> None:
 
 def test_bad_inputs_give_one_line_and_exit_2(runner, tmp_path, key_file) -> None:
     bad_toml = tmp_path / "bad.toml"
-    bad_toml.write_text("[tdpa]\neta = 'x'\n")
+    bad_toml.write_text("[tdpa.energy]\neta = 'x'\n")
     broken_toml = tmp_path / "broken.toml"
     broken_toml.write_text("[tdpa\n")
     open_key = tmp_path / "open.key"
@@ -47,10 +48,10 @@ def test_bad_inputs_give_one_line_and_exit_2(runner, tmp_path, key_file) -> None
     node = ["robot", "planar-fig5", "--duration", "1", "--out", str(tmp_path / "r"), "--no-rt"]
     addrs = ["--bind", "127.0.0.1:47990", "--peer", "127.0.0.1:47991"]
     for args, message in [
-        (["sim", "planar-fig5", "--set", "tdpa.etaa=1"], "did you mean 'tdpa.eta'"),
+        (["sim", "planar-fig5", "--set", "tdpa.etaa=1"], "did you mean 'tdpa.energy.eta'"),
         (["sim", "planar-fig5", "--set", "tdpa.k_pos=-1"], "not Schur"),
         (["sim", "nope"], "no scenario file or preset 'nope'"),
-        (["sim", str(bad_toml)], "tdpa.eta = 'x' must be a number"),
+        (["sim", str(bad_toml)], "tdpa.energy.eta = 'x' must be a number"),
         (["sim", str(broken_toml)], "broken.toml"),
         (["sim", str(tmp_path / "missing.toml")], "does not exist"),
         (["sim", "planar-fig5", "--bogus"], "No such option"),

@@ -13,7 +13,7 @@ import click
 import numpy as np
 import pytest
 
-from common.runlog import RunLog
+from common.recorder import Recorder
 from tdpa.cli import main
 
 INPUTS = {"run_dirs", "key_file", "check"}  # path parameters a command reads
@@ -72,10 +72,10 @@ def _argv(path: tuple[str, ...], values: dict[str, str | bool]) -> list[str]:
 
 
 def _run_folder(folder: Path, *, log: bytes | None = None, summary: bytes | None = None) -> Path:
-    """A `tdpa sim` run folder, with its log.npz or summary.json replaced by ``log``/``summary``."""
+    """A `tdpa sim` run folder, with its log (a .npz here) or summary.json replaced by ``log``/``summary``."""
     folder.mkdir()
     if log is None:
-        RunLog(10, 2).save(folder / "log.npz")
+        Recorder(2, folder=folder).close()
     else:
         (folder / "log.npz").write_bytes(log)
     (folder / "summary.json").write_bytes(summary if summary is not None else

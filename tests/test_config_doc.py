@@ -31,21 +31,32 @@ def test_a_changed_default_makes_the_doc_stale(monkeypatch) -> None:
 
 
 def test_every_key_of_every_table_is_documented() -> None:
+    from cloud_node.controllers.cartesian_impedance import CartesianImpedanceConfig
+    from cloud_node.controllers.cartesian_pd import CartesianPDConfig
+    from common.channel.energy import EnergyConfig
+    from common.channel.wave import WaveConfig
+
     found = {t.cls for t in tables()}
     assert found == {config.Scenario, config.ScenarioSection, config.RobotSection, config.ControllerSection,
-                     config.ReferenceSection, config.TdpaSection, config.LinkSection, config.FaultSection}
+                     CartesianImpedanceConfig, CartesianPDConfig, config.ReferenceSection, config.TdpaSection,
+                     EnergyConfig, WaveConfig, config.LinkSection, config.FaultSection}
     for table in tables():
         for f in table.keys:
             for item in ("unit", "valid", "meaning"):
                 assert f.metadata.get(item, "").strip(), f"{table.paths[0] or 'top level'}.{f.name}: no {item}"
     headings = [line for line in render().splitlines() if line.startswith("## ")]
     assert headings == ["## Top-level keys", "## `[scenario]`", "## `[robot]`", "## `[controller]`",
-                        "## `[reference]`", "## `[tdpa]`", "## `[netem.up]` / `[netem.down]`", "## `[[faults]]`"]
+                        '## `[controller]` with `name = "cartesian_impedance"`',
+                        '## `[controller]` with `name = "cartesian_pd"`', "## `[reference]`", "## `[tdpa]`",
+                        "## `[tdpa.energy]`", "## `[tdpa.wave]`", "## `[netem.up]` / `[netem.down]`",
+                        "## `[[faults]]`"]
 
 
 def test_choices_come_from_their_constants() -> None:
     keys = {(t.paths[0], f.name): f.metadata["valid"] for t in tables() for f in t.keys}
-    for key, choices in [(("tdpa", "scheme"), config.SCHEMES), (("tdpa", "drift"), config.DRIFT_METHODS),
+    from common.channel import DRIFT_METHODS
+
+    for key, choices in [(("tdpa", "scheme"), config.SCHEMES), (("tdpa.energy", "drift"), DRIFT_METHODS),
                          (("netem.up", "distribution"), config.DISTRIBUTIONS),
                          (("faults", "kind"), config.FAULT_KINDS), (("", "variant"), config.VARIANTS)]:
         assert keys[key] == ", ".join(f'"{c}"' for c in choices)

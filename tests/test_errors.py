@@ -11,7 +11,7 @@ from common.envelope import ROLE_ROBOT, Envelope, Security
 from common.errors import ConfigError, EnvironmentFailure, LocalError, RemoteError, TdpaError
 from common.keyfile import write_key
 from common.replay_window import ReplayWindow
-from common.runlog import LogStream, RunLog
+from common.recorder import LogOptions, Recorder
 from common.shared_config import DIGEST_BYTES
 from netem.proxy import UdpShim
 
@@ -28,7 +28,7 @@ def test_the_four_kinds_are_tdpa_errors_and_nothing_else() -> None:
     (lambda tmp: Envelope(9, SEC, 1, max_payload=100, config=bytes(DIGEST_BYTES)), "role"),
     (lambda tmp: Envelope(ROLE_ROBOT, SEC, 0, max_payload=100, config=bytes(DIGEST_BYTES)), "session id"),
     (lambda tmp: ReplayWindow(0), "size"),
-    (lambda tmp: LogStream(RunLog(10, 2), tmp / "log.part", flush_every=0), "flush_every"),
+    (lambda tmp: Recorder(2, folder=tmp, options=LogOptions(chunk_rows=0)), "chunk_rows"),
     (lambda tmp: write_key(tmp / "k.key", b"short"), "32 bytes"),
     (lambda tmp: Security("bogus", bytes(32)), "security mode 'bogus'"),
     (lambda tmp: Security("mac"), "needs a 32-byte key"),

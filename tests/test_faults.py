@@ -38,16 +38,16 @@ def _events(events: list[dict]) -> list[str]:
 def test_without_faults_the_robot_never_leaves_its_session() -> None:
     s = _run().summary
     _passive(s)
-    assert s["safe_mode"]["entered"] == 0 and s["robot_link"] == {"lost": 0, "new_sessions": 0,
+    assert s["robot"]["safe_mode"]["entered"] == 0 and s["cloud"]["robot_link"] == {"lost": 0, "new_sessions": 0,
                                                                    "idle_at_end": False, "events": []}
     assert "faults" not in s and s["final_error_m"] < 0.05
 
 
 def test_cloud_killed_and_restarted_is_a_new_session_with_fresh_energies() -> None:
     run = _run({"kind": "kill", "node": "cloud", "at_s": 3.0, "restart_after_ms": 1000.0})
-    s, a = run.summary, run.log.arrays
+    s, a = run.summary, run.arrays
     _passive(s)
-    sm = s["safe_mode"]
+    sm = s["robot"]["safe_mode"]
     assert _events(sm["events"]) == ["enter", "new session", "exit"]
     enter, new, leave = sm["events"]
     # the last command of the dead cloud arrives one down-link delay after the kill; 20 cycles later: safe
@@ -70,19 +70,19 @@ def test_robot_killed_the_cloud_idles_until_the_end() -> None:
     run = _run({"kind": "kill", "node": "robot", "at_s": 3.0})
     s = run.summary
     _passive(s)
-    link = s["robot_link"]
+    link = s["cloud"]["robot_link"]
     assert _events(link["events"]) == ["robot lost"] and link["events"][0]["latency_cycles"] == SAFE_AFTER
     assert link["idle_at_end"] and len(run.robots) == 1 and s["faults"]["robot_processes"][0]["cycles"] == 3000
     # the arm stands still in its brakes
-    dq = run.log.arrays["dq_r"][3001:]
+    dq = run.arrays["dq_r"][3001:]
     assert np.all(dq == 0.0)
 
 
 def test_robot_killed_and_restarted_the_cloud_starts_over_from_the_new_robot() -> None:
     run = _run({"kind": "kill", "node": "robot", "at_s": 3.0, "restart_after_ms": 500.0})
-    s, a = run.summary, run.log.arrays
+    s, a = run.summary, run.arrays
     _passive(s)
-    link = s["robot_link"]
+    link = s["cloud"]["robot_link"]
     assert _events(link["events"]) == ["robot lost", "robot back", "new session"]
     assert link["new_sessions"] == 1 and not link["idle_at_end"]
     assert link["events"][2]["robot_session"] == s["faults"]["robot_processes"][1]["session"]
@@ -97,18 +97,18 @@ def test_robot_killed_and_restarted_the_cloud_starts_over_from_the_new_robot() -
 
 def test_a_cloud_that_starts_late_finds_the_robot_waiting_under_local_damping() -> None:
     run = _run({"kind": "kill", "node": "cloud", "at_s": 0.0, "restart_after_ms": 1000.0}, duration_s=4.0)
-    s, a = run.summary, run.log.arrays
+    s, a = run.summary, run.arrays
     _passive(s)
     robot = run.robots[0]
-    assert robot.session_cycle > 1000 and s["safe_mode"]["entered"] == 0 and robot.state == "active"
+    assert robot.session_cycle > 1000 and s["robot"]["safe_mode"]["entered"] == 0 and robot.state == "active"
     assert np.array_equal(a["tau_r"][: robot.session_cycle], -5.0 * a["dq_r"][: robot.session_cycle])
 
 
 def test_a_blackout_of_both_links_is_safe_mode_then_the_same_session() -> None:
     run = _run({"kind": "blackout", "link": "both", "at_s": 3.0, "duration_ms": 500.0})
-    s, a = run.summary, run.log.arrays
+    s, a = run.summary, run.arrays
     _passive(s)
-    sm, link = s["safe_mode"], s["robot_link"]
+    sm, link = s["robot"]["safe_mode"], s["cloud"]["robot_link"]
     assert _events(sm["events"]) == ["enter", "exit"] and sm["max_latency_cycles"] == SAFE_AFTER
     assert _events(link["events"]) == ["robot lost", "robot back"]
     assert len(run.robots) == len(run.clouds) == 1 and run.robots[0].rx.session_changes == 1
@@ -122,8 +122,8 @@ def test_a_link_that_never_comes_back_leaves_the_robot_safe_and_the_cloud_idle()
     run = _run({"kind": "blackout", "link": "both", "at_s": 3.0, "duration_ms": float("inf")})
     s = run.summary
     _passive(s)
-    assert s["safe_mode"]["entered"] == 1 and s["safe_mode"]["in_safe_mode_at_end"]
-    assert s["robot_link"]["lost"] == 1 and s["robot_link"]["idle_at_end"]
+    assert s["robot"]["safe_mode"]["entered"] == 1 and s["robot"]["safe_mode"]["in_safe_mode_at_end"]
+    assert s["cloud"]["robot_link"]["lost"] == 1 and s["cloud"]["robot_link"]["idle_at_end"]
     assert s["packets"]["up"]["delivered"] < 3100  # nothing after the blackout began
 
 
@@ -134,19 +134,19 @@ def test_a_frozen_node_resumes_in_its_session(node: str) -> None:
     _passive(s)
     processes = s["faults"][f"{node}_processes"]
     assert len(processes) == 1 and processes[0]["cycles"] == 6000 - 100  # no steps while frozen
-    assert _events(s["safe_mode"]["events"]) == ["enter", "exit"]  # no fresh command for 20 cycles
+    assert _events(s["robot"]["safe_mode"]["events"]) == ["enter", "exit"]  # no fresh command for 20 cycles
     if node == "robot":
-        assert _events(s["robot_link"]["events"]) == ["robot lost", "robot back"]
+        assert _events(s["cloud"]["robot_link"]["events"]) == ["robot lost", "robot back"]
     assert run.robots[0].rx.session_changes == run.clouds[0].rx.session_changes == 1
 
 
 def test_a_burst_of_late_commands_releases_at_most_the_robots_energy_bound() -> None:
     run = _run({"kind": "burst", "link": "down", "at_s": 3.0, "duration_ms": 300.0})
-    s, a = run.summary, run.log.arrays
+    s, a = run.summary, run.arrays
     _passive(s)
     assert s["faults"]["down"]["burst_held"] > 250
-    assert _events(s["safe_mode"]["events"]) == ["enter", "exit"]
-    assert np.nanmax(a["W1"]) <= 1.0 + 1e-9  # tdpa.robot_w_max_J
+    assert _events(s["robot"]["safe_mode"]["events"]) == ["enter", "exit"]
+    assert np.nanmax(a["W1"]) <= 1.0 + 1e-9  # tdpa.energy.robot_w_max_J
 
 
 def test_replayed_copies_are_dropped_and_change_nothing() -> None:
@@ -155,8 +155,8 @@ def test_replayed_copies_are_dropped_and_change_nothing() -> None:
     f, p = run.summary["faults"], run.summary["packets"]
     assert f["up"]["replayed_copies"] > 150 and f["down"]["replayed_copies"] > 150
     assert p["up"]["replayed"] == f["up"]["replayed_copies"] and p["down"]["replayed"] == f["down"]["replayed_copies"]
-    for name, values in clean.log.arrays.items():  # not one datagram applied: the same run, bit for bit
-        assert np.array_equal(values, run.log.arrays[name], equal_nan=True), name
+    for name, values in clean.arrays.items():  # not one datagram applied: the same run, bit for bit
+        assert np.array_equal(values, run.arrays[name], equal_nan=True), name
 
 
 def test_late_packets_of_a_dead_cloud_are_refused_by_the_robot() -> None:
@@ -178,7 +178,7 @@ def test_faults_load_from_a_scenario_file(tmp_path) -> None:
     assert sc.faults == (FaultSection(kind="blackout", link="down", at_s=0.5, duration_ms=100.0),)
     s = simulate(sc).summary
     assert s["faults"]["applied"] == [{"kind": "blackout", "link": "down", "start_step": 500, "end_step": 600}]
-    assert s["safe_mode"]["entered"] == 1
+    assert s["robot"]["safe_mode"]["entered"] == 1
 
 
 @pytest.mark.parametrize("fault, message", [

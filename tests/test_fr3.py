@@ -117,7 +117,7 @@ def test_torque_bounds_pass_unchanged_and_the_limiter_energy_is_booked() -> None
 
 def _controller(ts: float = 1e-3, overrides: tuple[str, ...] = ()) -> CartesianImpedance:
     cfg = load_scenario("fr3-circle", overrides=list(overrides)).controller
-    return CartesianImpedance.from_config(cfg, PinocchioModel(FR3, "tool"), ts)
+    return CartesianImpedance.from_config(cfg.params, PinocchioModel(FR3, "tool"), ts)
 
 
 def test_posture_torque_lies_in_the_null_space() -> None:
@@ -175,7 +175,7 @@ def test_short_fr3_run_at_160ms_is_stable_and_passive(variant: str) -> None:
                        overrides=["scenario.duration_s=2", "scenario.evaluation_start_s=0.5"])
     s = simulate(sc).summary
     assert s["stable"] and s["passivity_ok"]
-    assert s["packets"]["up"]["lost"] > 0 and s["pc_active_steps"]["robot"] > 0
+    assert s["packets"]["up"]["lost"] > 0 and s["robot"]["pc_active_steps"] > 0
     assert s["contact_force_max_N"] > 0  # the tool touched the table
     assert s["final_error_m"] < 0.2
 

@@ -86,8 +86,8 @@ def test_hostile_datagrams_in_lockstep_are_each_dropped_under_their_reason_and_c
     links = {d: _HostileLink(build_link(getattr(sc.netem, d), f"{sc.scenario.seed}/{d}", None), d, shared, seed)
              for d, seed in (("up", 1), ("down", 2))}
     run = simulate(sc, up=links["up"], down=links["down"])
-    for name, values in clean.log.arrays.items():
-        assert np.array_equal(values, run.log.arrays[name], equal_nan=True), name
+    for name, values in clean.arrays.items():
+        assert np.array_equal(values, run.arrays[name], equal_nan=True), name
     last_ns = (run.summary["steps"] - 1) * 1_000_000
     for d in ("up", "down"):
         before, after = clean.summary["packets"][d], run.summary["packets"][d]

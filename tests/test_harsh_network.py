@@ -47,13 +47,13 @@ def test_lockstep(case: str, variant: str) -> None:
 def test_lockstep_sharp_over_seeds(seed: int) -> None:
     """Seeds whose sharp walk tripped the 10 rad/s joint-speed guard, passive throughout, before the
     robot's observer booked the torque limits (17: a wrist command of 42 N·m booked, 12 applied) and
-    before the robot's balance was bounded by tdpa.robot_w_max_J (2, 21: 14 and 19 J released at once
+    before the robot's balance was bounded by tdpa.energy.robot_w_max_J (2, 21: 14 and 19 J released at once
     by a burst of late packets)."""
     spec = HARSH["sharp"]
     sc = load_scenario("fr3-circle", overrides=[f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}",
                                                 "scenario.duration_s=30", f"scenario.seed={seed}"])
     s = simulate(sc, record=False).summary
-    assert s["stable"] and s["w1_min_J"] >= -1e-9 and s["pc_limited_steps"] == 0
+    assert s["stable"] and s["robot"]["w1_min_J"] >= -1e-9 and s["robot"]["pc_limited_steps"] == 0
 
 
 @pytest.mark.realtime

@@ -54,7 +54,7 @@ def test_no_tdpa_instability_is_the_delay_not_the_threshold() -> None:
 
 
 def test_position_drift_method_regulates_too() -> None:
-    s = simulate(load_scenario("planar-fig5", overrides=["tdpa.drift=position"])).summary
+    s = simulate(load_scenario("planar-fig5", overrides=["tdpa.energy.drift=position"])).summary
     assert s["stable"] and s["passivity_ok"] and s["final_error_m"] < 0.005
 
 
@@ -71,7 +71,7 @@ def test_summary_and_log_files(tmp_path) -> None:
     assert p["sent"] == p["up"]["sent"] + p["down"]["sent"]
     assert p["up"]["lost"] > 50 and p["down"]["stale"] > 0
     assert p["malformed"] == 0
-    log = load(tmp_path / "log.npz")
+    log = load(tmp_path)
     assert set(log) == set(FIELDS) and len(log["t"]) == summary["steps"] == 1000
     assert log["q_r"].shape == (1000, 2) and log["x_r"].shape == (1000, 3)
     # the scalar block is stored in the right columns: E_obs is the sum of its terms
@@ -104,7 +104,7 @@ def test_bare_loop_without_the_run_log_runs_the_same_physics() -> None:
     assert bare.summary["steps"] == full.summary["steps"] == 500
     assert "passivity_ok" not in bare.summary and "final_error_m" not in bare.summary
     assert bare.summary["packets"] == full.summary["packets"]
-    assert bare.summary["w1_min_J"] == full.summary["w1_min_J"]
+    assert bare.summary["robot"] == full.summary["robot"] and bare.summary["cloud"] == full.summary["cloud"]
 
 
 @pytest.mark.parametrize("variant", ["baseline", "modified"])

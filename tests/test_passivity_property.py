@@ -42,7 +42,7 @@ scripts = st.lists(st.tuples(st.integers(0, 500), st.sampled_from([0, 1, 1, 1, 2
 
 
 def _check_invariant(result) -> dict[str, np.ndarray]:
-    a = {k: v[: result.log.steps] for k, v in result.log.arrays.items()}
+    a = result.arrays
     e_obs = a["E1_in"] - a["E1_out"] + a["E1_diss"] + a["E2_in"] - a["E2_out"] + a["E2_diss"]
     margin = e_obs + a["S1"] + a["S2"]
     assert np.all(margin >= -PASSIVITY_TOL_J), f"min margin {margin.min():.3g} J at step {margin.argmin()}"
@@ -59,7 +59,8 @@ def _check_invariant(result) -> dict[str, np.ndarray]:
 def test_observed_energy_never_below_the_shortage_bound(up, down, loss_up, loss_down, seed, variant, drift,
                                                         scheme, target, w_max) -> None:
     sc = load_scenario("planar-fig5", variant=variant, overrides=[
-        "scenario.duration_s=2.0", f"tdpa.drift={drift}", f"tdpa.scheme={scheme}", f"tdpa.robot_w_max_J={w_max}",
+        "scenario.duration_s=2.0", f"tdpa.scheme={scheme}", f"tdpa.energy.drift={drift}",
+        f"tdpa.energy.robot_w_max_J={w_max}",
         f"reference.point=[{target[0]}, 0.0, {target[1]}]"])
     result = simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1))
     a = _check_invariant(result)

@@ -65,9 +65,9 @@ def test_cloud_killed_then_restarted_with_the_same_key_resumes_in_a_new_session(
     c2 = summary(tmp_path / "cloud2")
     assert c2["session"]["established"] and c2["passivity_ok"] and c2["ended"] == "signal SIGTERM"
     assert r["session"]["cloud_session_at_end"] == c2["security"]["session"]
-    # the killed cloud left its start-up summary and its streamed log, but for at most its last chunk
+    # the killed cloud left its last summary and its log, but for at most its last chunk
     c1 = summary(tmp_path / "cloud1")
-    assert c1["ended"].startswith("no clean exit") and not (tmp_path / "cloud1" / "log.npz").exists()
+    assert c1["ended"].startswith("no clean exit")
     log = load(tmp_path / "cloud1")
     assert np.isfinite(log["E2_in"]).all()
     switch = next(e["cycle"] for e in sm["events"] if e["event"] == "new session")
@@ -114,9 +114,7 @@ def test_sigint_to_tdpa_run_completes_every_log(tmp_path, free_base) -> None:
     for node, rows in (("robot", "cycles"), ("cloud", "session_cycles")):
         s = summary(tmp_path / node)
         assert s["ended"] == "signal SIGTERM"
-        assert not (tmp_path / node / "log.part").exists()  # complete: log.npz replaced the stream
-        with np.load(tmp_path / node / "log.npz") as log:
-            assert len(log["t"]) == s[rows] > 0
+        assert len(load(tmp_path / node)["t"]) == s[rows] == s["log"]["rows"] > 0  # every cycle on disk
 
 
 def test_robot_killed_then_restarted_the_cloud_starts_a_new_session(tmp_path, free_base, key_file) -> None:

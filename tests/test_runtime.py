@@ -15,7 +15,9 @@ from pathlib import Path
 
 import pytest
 
+from common.config import load_scenario
 from common.runlog import load
+from tdpa.lockstep import simulate
 from nodes import FR3, start_node, summary, tdpa, wait_rows
 
 pytestmark = pytest.mark.realtime
@@ -45,6 +47,11 @@ def test_no_shim_summaries_agree_and_nothing_is_lost(tmp_path, free_base) -> Non
     assert robot["rtt_ms"]["samples"] > 0 and cloud["rtt_ms"]["samples"] > 0
     for node, rows in (("robot", robot["cycles"]), ("cloud", cloud["session_cycles"])):
         assert len(load(tmp_path / node)["t"]) == rows  # every cycle logged
+    # one schema per node: a lockstep run's robot and cloud blocks hold the nodes' own figures
+    sim = simulate(load_scenario("fr3-circle", overrides=["scenario.duration_s=0.1", "scenario.evaluation_start_s=0"]))
+    for block, node in ((sim.summary["robot"], robot), (sim.summary["cloud"], cloud)):
+        assert set(block) <= set(node)
+        assert all(set(v) == set(node[k]) for k, v in block.items() if isinstance(v, dict))
 
 
 def test_with_the_shim_at_20ms_and_3_percent_loss(tmp_path, free_base) -> None:
@@ -85,7 +92,7 @@ def test_sigterm_finishes_logs_and_summaries(tmp_path, free_base) -> None:
     for node in ("robot", "cloud"):
         s = summary(out / node)
         assert s["ended"] == "signal SIGTERM" and 0 < s["cycles"] < 30_000
-        assert (out / node / "log.npz").is_file()
+        assert len(load(out / node)["t"]) == s["cycles" if node == "robot" else "session_cycles"]
     assert "real run" in stdout
 
 

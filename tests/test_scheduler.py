@@ -28,7 +28,7 @@ class FakeClock:
 
 
 def _sched(clock: FakeClock, **kw) -> FixedRateScheduler:
-    s = FixedRateScheduler(MS, capacity=100, spin_ns=200_000, clock=clock, sleep=clock.sleep, **kw)
+    s = FixedRateScheduler(MS, spin_ns=200_000, clock=clock, sleep=clock.sleep, **kw)
     s.start()
     return s
 
@@ -72,13 +72,19 @@ def test_a_slightly_late_cycle_is_not_missed() -> None:
     assert s.missed == 0
 
 
-def test_ring_buffer_keeps_the_last_cycles() -> None:
+def test_the_statistics_cover_every_cycle_in_fixed_memory() -> None:
+    """No ring buffer: the first cycle's long work stays in the percentiles after 2000 more cycles."""
     clock = FakeClock()
     s = _sched(clock)
-    for _ in range(250):
+    size = s.compute.counts.size
+    for k in range(2001):
         s.wait()
+        clock.now += 900_000 if k == 0 else 100_000
         s.done()
-    assert s.stats()["cycles"] == 250
+    st = s.stats()
+    assert st["cycles"] == 2001 and s.compute.total == 2001 and s.period_error.total == 2000
+    assert st["compute_us"]["max"] == pytest.approx(900, abs=1) and st["compute_us"]["p50"] == pytest.approx(101, abs=1)
+    assert s.compute.counts.size == size
 
 
 def test_bad_settings() -> None:

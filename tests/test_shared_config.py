@@ -42,6 +42,9 @@ def test_a_robot_and_a_cloud_of_another_scheme_refuse_each_other() -> None:
     assert robot.state == "waiting" and not cloud.started  # no session, no command, no torque of the cloud
     assert cloud.rx.counters.config_mismatch == 500 and cloud.rx.counters.fresh == 0
     assert cloud.rx.mismatch.startswith("scheme: cloud wave, robot energy")
+    # the cloud's refusals, one per state, carry its digest: the robot counts them a cycle later
+    assert robot.rx.counters.config_mismatch == 499 and robot.rx.counters.fresh == 0
+    assert robot.rx.mismatch.startswith("scheme: robot energy, cloud wave")
 
 
 def test_a_planar_cloud_and_an_fr3_robot_refuse_each_other() -> None:
@@ -49,6 +52,7 @@ def test_a_planar_cloud_and_an_fr3_robot_refuse_each_other() -> None:
     assert robot.state == "waiting" and not cloud.started
     assert cloud.rx.counters.config_mismatch == 500  # authenticated first: not oversize, not malformed
     assert "n_dof: cloud 2, robot 7" in cloud.rx.mismatch and "model:" in cloud.rx.mismatch
+    assert robot.rx.counters.config_mismatch == 499 and "n_dof: robot 7, cloud 2" in robot.rx.mismatch
 
 
 def test_the_digest_names_each_difference() -> None:
@@ -56,8 +60,8 @@ def test_the_digest_names_each_difference() -> None:
     assert describe(fr3.digest(), fr3.digest(), "robot", "cloud") == "no difference"
     faster = SharedConfig.of(load_scenario("fr3-circle", overrides=["scenario.ts_s=0.002"]), 7)
     assert describe(fr3.digest(), faster.digest(), "robot", "cloud") == "ts: robot 1000 us, cloud 2000 us"
-    b = SharedConfig.of(load_scenario("fr3-circle", overrides=["tdpa.scheme=wave", "tdpa.wave_b=3.0"]), 7)
-    b2 = SharedConfig.of(load_scenario("fr3-circle", overrides=["tdpa.scheme=wave", "tdpa.wave_b=4.0"]), 7)
+    b = SharedConfig.of(load_scenario("fr3-circle", overrides=["tdpa.scheme=wave", "tdpa.wave.b=3.0"]), 7)
+    b2 = SharedConfig.of(load_scenario("fr3-circle", overrides=["tdpa.scheme=wave", "tdpa.wave.b=4.0"]), 7)
     assert describe(b.digest(), b2.digest(), "robot", "cloud").startswith("scheme parameters:")
     # what the nodes need not share does not enter it: gains, the reference, the network, the variant
     other = SharedConfig.of(load_scenario("fr3-circle", variant="baseline",
@@ -66,12 +70,12 @@ def test_the_digest_names_each_difference() -> None:
 
 
 @pytest.mark.realtime
-@pytest.mark.parametrize("cloud_args, differs", [
-    (["fr3-circle", "--set", "tdpa.scheme=wave"], "scheme: cloud wave, robot energy"),
-    (["planar-fig5"], "n_dof: cloud 2, robot 7"),
+@pytest.mark.parametrize("cloud_args, differs, robot_differs", [
+    (["fr3-circle", "--set", "tdpa.scheme=wave"], "scheme: cloud wave, robot energy", "scheme: robot energy, cloud wave"),
+    (["planar-fig5"], "n_dof: cloud 2, robot 7", "n_dof: robot 7, cloud 2"),
 ], ids=["wave-cloud", "planar-cloud"])
-def test_real_nodes_that_differ_refuse_each_other(cloud_args: list[str], differs: str, tmp_path, free_base,
-                                                    key_file) -> None:
+def test_real_nodes_that_differ_refuse_each_other(cloud_args: list[str], differs: str, robot_differs: str, tmp_path,
+                                                    free_base, key_file) -> None:
     base = free_base()
     common = ["--key-file", str(key_file), "--duration", "2", "--set", "scenario.evaluation_start_s=1.0"]
     cloud = subprocess.Popen(tdpa("cloud", *cloud_args, "--bind", f"127.0.0.1:{base + 1}", "--peer",
@@ -89,5 +93,8 @@ def test_real_nodes_that_differ_refuse_each_other(cloud_args: list[str], differs
     assert differs in c["packets"]["config_mismatch_detail"]
     lines = [line for line in cloud_err.splitlines() if "configuration differs" in line]
     assert len(lines) == 1 and differs in lines[0]  # said once
+    assert r["packets"]["config_mismatch"] > 0 and robot_differs in r["packets"]["config_mismatch_detail"]
+    lines = [line for line in robot.stderr.splitlines() if "configuration differs" in line]
+    assert len(lines) == 1 and robot_differs in lines[0]
     log = load(tmp_path / "robot")
     assert (log["tau_r"] == -5.0 * log["dq_r"]).all()  # local damping only, the whole run

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from common.errors import ConfigError
-from common.runlog import RunLog
+from common.runlog import LOG_DIR, ColumnWriter, RunLog
 from common.status import STATUS_NAME, StatusFile, read_status, share
 from nodes import summary, tdpa
 from tdpa import progress
@@ -137,9 +137,7 @@ def _logs(folder: Path, *, session: bool = True) -> None:
     t = np.arange(rows) * 1e-3
     angle = np.stack([np.cos(2 * np.pi * t), np.sin(2 * np.pi * t), np.full(rows, 0.2)], axis=1)
     for node in ("robot", "cloud"):
-        log = RunLog(rows, n)
-        log.steps = rows
-        a = log.arrays
+        a = RunLog(rows, n).arrays
         a["t"][:], a["t_clock"][:] = t, 50.0 + t + (0.001 if node == "cloud" else 0.0)
         if node == "robot":
             a["x_r"][:] = 0.1 * angle + 0.002
@@ -152,8 +150,9 @@ def _logs(folder: Path, *, session: bool = True) -> None:
             a["beta"][:] = 0.0
             for k in ("E2_in", "E2_out", "E2_diss", "S2", "W2", "drift"):
                 a[k][:] = 0.02 * t
-        (folder / node).mkdir(parents=True, exist_ok=True)
-        log.save(folder / node / "log.npz")
+        writer = ColumnWriter(folder / node / LOG_DIR, n)
+        writer.append({name: [arr] for name, arr in a.items()})
+        writer.close()
 
 
 def test_real_run_figure_writes_a_png_from_the_two_logs(tmp_path) -> None:

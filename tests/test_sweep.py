@@ -9,6 +9,7 @@ import pytest
 
 from common.config import load_scenario
 from common.errors import ConfigError
+from common.runlog import load
 from tdpa.cli import main
 from tdpa.sweep import COLUMNS, RunSpec, network_overrides, preset_overrides, run_one
 
@@ -50,7 +51,7 @@ def test_sweep_writes_rows_plot_and_table(runner, tmp_path) -> None:
     assert meta["seeds"] == 2 and len(meta["rows"]) == 8
     assert all(r["passivity_ok"] for r in meta["rows"])
     assert (tmp_path / "mse_vs_rtt.png").stat().st_size > 10_000
-    assert (tmp_path / "runs" / "rtt160-modified-seed1" / "log.npz").is_file()
+    assert len(load(tmp_path / "runs" / "rtt160-modified-seed1")["t"]) > 0
     assert "RTT [ms]" in res.output and "baseline" in res.output
     # the kept run folders feed tdpa plot
     res = runner.invoke(main, ["plot", str(tmp_path / "runs" / "rtt160-baseline-seed0"),

@@ -54,7 +54,7 @@ def test_never_draws_more_than_the_peer_sent(steps) -> None:
 
 def _wave(planar):
     # baseline: no position channel, so the cloud draws the wave as sent
-    sc = load_scenario("planar-fig5", variant="baseline", overrides=["tdpa.scheme=wave", "tdpa.wave_b=[2.0, 3.0]"])
+    sc = load_scenario("planar-fig5", variant="baseline", overrides=["tdpa.scheme=wave", "tdpa.wave.b=[2.0, 3.0]"])
     return sc, np.sqrt(2 * np.array([2.0, 3.0]))
 
 
@@ -93,7 +93,7 @@ def test_cloud_wave_port_power_is_half_v2_minus_half_u2_with_implicit_damping(pl
 
 def test_high_damping_over_a_small_wave_impedance_stays_stable() -> None:
     """K_d |J|^2 / b far above 1: a port that took the damping from the previous step would diverge."""
-    sc = load_scenario("planar-fig5", overrides=["tdpa.scheme=wave", "tdpa.wave_b=0.2", "scenario.duration_s=5"])
+    sc = load_scenario("planar-fig5", overrides=["tdpa.scheme=wave", "tdpa.wave.b=0.2", "scenario.duration_s=5"])
     s = simulate(sc).summary
     assert s["stable"] and s["passivity_ok"] and s["final_error_m"] < 0.05
 
@@ -118,7 +118,7 @@ def test_stable_and_passive_under_every_preset(scenario: str, preset: str, varia
 def test_without_its_pc_the_wave_scheme_is_not_passive_under_a_varying_delay(preset: str) -> None:
     # seed 1: under the sharp delay seed 0 happens to stay passive overall (docs/EXPERIMENTS.md, "Energy against wave")
     s = simulate(_preset("planar-fig5", preset, "no-tdpa", 30.0, seed=1)).summary
-    assert not s["passivity_ok"] and s["energy_obs_min_J"] < -0.01 and min(s["w1_min_J"], s["w2_min_J"]) < 0
+    assert not s["passivity_ok"] and s["energy_obs_min_J"] < -0.01 and min(s["robot"]["w1_min_J"], s["cloud"]["w2_min_J"]) < 0
 
 
 def test_the_position_channel_cuts_the_drift_under_the_sharp_delay() -> None:

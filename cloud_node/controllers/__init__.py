@@ -1,15 +1,23 @@
-"""Cloud controllers, selected by ``controller.name``. Each is passive w.r.t. (-dq_c, tau_c)."""
+"""The bundled cloud controllers, each a plugin (common/controller.py) selected by ``controller.name`` and
+passive w.r.t. (-dq_c, tau_c).
+
+This package is the project's ``tdpa_cloud.controllers`` entry point (pyproject.toml): importing it
+imports every module in it, so adding a controller is adding one file that calls ``register`` once.
+"""
 
 from __future__ import annotations
 
-from cloud_node.controllers.cartesian_impedance import CartesianImpedance
-from cloud_node.controllers.cartesian_pd import CartesianPD
+import importlib
+import pkgutil
+
 from cloud_node.model import PinocchioModel
 from common.config import ControllerSection
+from common.controller import Controller, controllers
 
-REGISTRY = {"cartesian_pd": CartesianPD, "cartesian_impedance": CartesianImpedance}
+for _module in pkgutil.iter_modules(__path__):
+    importlib.import_module(f"{__name__}.{_module.name}")
 
 
-def build_controller(cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> CartesianPD | CartesianImpedance:
-    """The controller named in ``cfg`` (its name is validated by the config); ts_s [s] its sample time."""
-    return REGISTRY[cfg.name].from_config(cfg, model, ts_s)
+def build_controller(cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> Controller:
+    """The controller ``cfg`` names (validated with its keys when the scenario loaded); ts_s [s] its sample time."""
+    return controllers()[cfg.name].build(cfg.params, model, ts_s)

@@ -14,13 +14,51 @@ The orientation reference and the posture are the tool orientation and joints at
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 import pinocchio as pin
 
 from cloud_node.model import PinocchioModel
-from common.config import ControllerSection
+from common.controller import ControllerPlugin, register
+from common.errors import ConfigError
+from common.schema import doc, positive
 
 _LAMBDA2 = 1e-8  # (damping of the pseudo-inverse)^2: regularises only near singularities
+
+
+@dataclass(frozen=True)
+class CartesianImpedanceConfig:
+    """Impedance on the full 6-D task, position and orientation, plus a null-space posture kept passive by
+    an energy tank (cloud_node/controllers/cartesian_impedance.py)."""
+
+    kp: tuple[float, ...] = field(default=(500.0,), metadata=doc(
+        "N/m", "each > 0, finite; 1 value or 3 (x, y, z)", "Translational stiffness (one value broadcasts)."))
+    kd: tuple[float, ...] = field(default=(40.0,), metadata=doc(
+        "N·s/m", "each > 0, finite; 1 value or 3 (x, y, z)", "Translational damping (one value broadcasts)."))
+    ko: float = field(default=50.0, metadata=doc("N·m/rad", ">= 0, finite", "Isotropic orientation stiffness."))
+    do: float = field(default=5.0, metadata=doc("N·m·s/rad", ">= 0, finite", "Isotropic orientation damping."))
+    kn: float = field(default=10.0, metadata=doc("N·m/rad", ">= 0, finite", "Null-space posture stiffness."))
+    dn: float = field(default=2.0, metadata=doc("N·m·s/rad", ">= 0, finite", "Null-space posture damping."))
+    tank_init_J: float = field(default=0.5, metadata=doc(
+        "J", ">= 0, finite; <= tank_max_J", "Initial energy of the tank that keeps the posture stiffness passive."))
+    tank_max_J: float = field(default=1.0, metadata=doc("J", ">= 0, finite", "Capacity of that energy tank."))
+
+    def __post_init__(self) -> None:
+        for key in ("kp", "kd"):
+            gains = getattr(self, key)
+            if len(gains) not in (1, 3):
+                raise ConfigError(f"{key} needs 1 or 3 values, got {len(gains)}")
+            for g in gains:
+                positive(g, key)
+        for key in ("ko", "do", "kn", "dn", "tank_init_J", "tank_max_J"):
+            positive(getattr(self, key), key, allow_zero=True)
+        if self.tank_init_J > self.tank_max_J:
+            raise ConfigError(f"tank_init_J = {self.tank_init_J} exceeds tank_max_J = {self.tank_max_J}")
+
+    def gain(self, key: str) -> np.ndarray:
+        """kp [N/m] or kd [N·s/m] over x, y, z, shape (3,)."""
+        return np.broadcast_to(np.asarray(getattr(self, key), dtype=float), (3,)).copy()
 
 
 class CartesianImpedance:
@@ -62,7 +100,8 @@ class CartesianImpedance:
         return self._jac.T @ (self.d6[:, None] * self._jac) + self.dn * self._null
 
     @classmethod
-    def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianImpedance":
+    def from_config(cls, cfg: CartesianImpedanceConfig, model: PinocchioModel, ts_s: float) -> "CartesianImpedance":
+        """The plugin's build: ts_s [s] is the tank's step."""
         return cls(model, cfg.gain("kp"), cfg.gain("kd"), ko=cfg.ko, do=cfg.do, kn=cfg.kn, dn=cfg.dn,
                    tank_init=cfg.tank_init_J, tank_max=cfg.tank_max_J, ts_s=ts_s)
 
@@ -94,3 +133,7 @@ class CartesianImpedance:
         self.damping_power = float(twist @ (self.d6 * twist))
         self._jac, self._null = jac, null
         return tau + gamma * tau_spring - self.dn * n_dq
+
+
+register(ControllerPlugin("cartesian_impedance", CartesianImpedanceConfig, CartesianImpedance.from_config,
+                          provides=("damping_power", "damping_matrix")))

@@ -2,10 +2,42 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from cloud_node.model import PinocchioModel
-from common.config import AXES, ControllerSection
+from common.controller import ControllerPlugin, register
+from common.errors import ConfigError
+from common.schema import doc, positive
+
+AXES = "xyz"
+
+
+@dataclass(frozen=True)
+class CartesianPDConfig:
+    """A PD on the tool position over the task axes, paper eq. 16 (cloud_node/controllers/cartesian_pd.py)."""
+
+    axes: str = field(default="xyz", metadata=doc(
+        "—", 'distinct letters of "xyz"', 'Task axes of the tool position, e.g. "xyz" or "xz".'))
+    kp: tuple[float, ...] = field(default=(500.0,), metadata=doc(
+        "N/m", "each > 0, finite; 1 value or one per axis", "Stiffness per task axis (one value broadcasts)."))
+    kd: tuple[float, ...] = field(default=(40.0,), metadata=doc(
+        "N·s/m", "each > 0, finite; 1 value or one per axis", "Damping per task axis (one value broadcasts)."))
+
+    def __post_init__(self) -> None:
+        if not self.axes or any(a not in AXES for a in self.axes) or len(set(self.axes)) != len(self.axes):
+            raise ConfigError(f"axes = '{self.axes}' must be distinct letters from 'xyz'")
+        for key in ("kp", "kd"):
+            gains = getattr(self, key)
+            if len(gains) not in (1, len(self.axes)):
+                raise ConfigError(f"{key} needs 1 or {len(self.axes)} values, got {len(gains)}")
+            for g in gains:
+                positive(g, key)
+
+    def gain(self, key: str) -> np.ndarray:
+        """kp [N/m] or kd [N·s/m] as a vector over the task axes, shape (len(axes),)."""
+        return np.broadcast_to(np.asarray(getattr(self, key), dtype=float), (len(self.axes),)).copy()
 
 
 class CartesianPD:
@@ -40,7 +72,8 @@ class CartesianPD:
         return self._j.T @ (self.kd[:, None] * self._j)
 
     @classmethod
-    def from_config(cls, cfg: ControllerSection, model: PinocchioModel, ts_s: float) -> "CartesianPD":
+    def from_config(cls, cfg: CartesianPDConfig, model: PinocchioModel, ts_s: float) -> "CartesianPD":
+        """The plugin's build: ts_s [s] is not needed by a PD law."""
         return cls(model, cfg.axes, cfg.gain("kp"), cfg.gain("kd"))
 
     def compute(self, q: np.ndarray, dq: np.ndarray, x_ref: np.ndarray, xd_ref: np.ndarray) -> np.ndarray:
@@ -52,3 +85,7 @@ class CartesianPD:
         self.damping_power = float(xd @ (self.kd * xd))
         self._j = j
         return j.T @ (self.kp * (x_ref - x) + self.kd * (xd_ref - xd))
+
+
+register(ControllerPlugin("cartesian_pd", CartesianPDConfig, CartesianPD.from_config,
+                          provides=("damping_power", "damping_matrix")))

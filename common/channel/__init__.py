@@ -9,21 +9,31 @@ aioquic's connection holds its congestion control. A scheme is one module that c
   packet carries; ``idle`` gives that vector outside ``active``.
 * :class:`CloudSide` (cloud_node/core.py): ``flow`` gives the virtual robot's velocity of this step
   from the received state; ``command`` gives, once the controller ran, the vector the command packet
-  carries. ``requires`` names the controller attributes it reads, checked when the core is built.
+  carries.
 
 Both hold ``port``, their passivity observer/controller, whose energies and figures the logs and the
 summaries read, and restart its accounting in ``new_session``.
+
+A scheme's own keys are a frozen dataclass (``Scheme.config``) in the subtable ``[tdpa.<name>]``;
+``[tdpa]`` itself holds only what every scheme has (common.config.TdpaSection). ``Scheme.requires``
+names the controller capabilities (common/controller.py) its cloud side reads, checked when the
+scenario loads.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
+from common.controller import CAPABILITIES
+from common.errors import LocalError
+
 if TYPE_CHECKING:  # only for the annotations: common.config imports this package
     from common.config import TdpaSection
+
+DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")  # what drift_method may give (cloud_node/drift.py)
 
 
 class Port(Protocol):
@@ -68,34 +78,42 @@ class RobotSide(Protocol):
 
 class CloudSide(Protocol):
     port: Port
-    requires: tuple[str, ...]  # controller attributes this side reads
 
     def flow(self, dq_rd: np.ndarray, q_rd: np.ndarray, q_c: np.ndarray, tau_c: np.ndarray) -> np.ndarray:
         """The virtual robot's velocity dq_c [rad/s], shape (n,), from the newest state (dq_rd: its
         vector, q_rd [rad]), the virtual robot's q_c [rad] and the previous torque tau_c [N·m]."""
 
     def command(self, dq_c: np.ndarray, tau_c: np.ndarray, controller) -> np.ndarray:
-        """The command packet's vector, shape (n,), once the controller gave ``tau_c`` [N·m]."""
+        """The command packet's vector, shape (n,), once the controller gave ``tau_c`` [N·m]; it reads
+        only the controller's capabilities the scheme ``requires``."""
 
     def new_session(self) -> None: ...
 
 
 @dataclass(frozen=True)
 class Scheme:
-    """One scheme: its two sides' factories, the drift method its cloud side corrects with, and the
-    parameters both sides must share (in every frame's digest, common/shared_config.py)."""
+    """One scheme: ``config``, the frozen dataclass of its own keys ([tdpa.<name>]); its two sides'
+    factories, given the common [tdpa] section and that config (``own``); the drift method (one of
+    :data:`DRIFT_METHODS`) its cloud side corrects with; the parameters both sides must share (in every
+    frame's digest, common/shared_config.py); the controller capabilities its cloud side reads."""
 
     name: str
-    robot: Callable[["TdpaSection", int, float, np.ndarray], RobotSide]  # (tdpa, n, ts_s, damping D)
-    cloud: Callable[["TdpaSection", int, float, object], CloudSide]  # (tdpa, n, ts_s, drift)
-    drift_method: Callable[["TdpaSection"], str]
-    shared: Callable[["TdpaSection", int], dict] = lambda tdpa, n: {}  # (tdpa, n) -> JSON-able
+    config: type
+    robot: Callable[["TdpaSection", Any, int, float, np.ndarray], RobotSide]  # (tdpa, own, n, ts_s, damping D)
+    cloud: Callable[["TdpaSection", Any, int, float, object], CloudSide]  # (tdpa, own, n, ts_s, drift)
+    drift_method: Callable[[Any], str]  # (own)
+    shared: Callable[[Any, int], dict] = lambda own, n: {}  # (own, n) -> JSON-able
+    requires: tuple[str, ...] = ()
 
 
 SCHEMES: dict[str, Scheme] = {}
 
 
 def register(scheme: Scheme) -> Scheme:
+    unknown = [c for c in scheme.requires if c not in CAPABILITIES]
+    if unknown:
+        raise LocalError(f"scheme '{scheme.name}' requires {', '.join(unknown)}; the known controller "
+                         f"capabilities are {', '.join(CAPABILITIES)}")
     SCHEMES[scheme.name] = scheme
     return scheme
 

@@ -4,11 +4,41 @@ PC on the cloud (common/passivity_port.py; docs/ARCHITECTURE.md, "The TDPA")."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.channel import Scheme, register
+from common.channel import DRIFT_METHODS, Scheme, register
+from common.controller import DampingPower
+from common.errors import ConfigError
 from common.passivity_port import PassivityPort
+from common.schema import choice, doc, one_of, positive
+
+
+@dataclass(frozen=True)
+class EnergyConfig:
+    """The energy scheme's own keys (common/channel/energy.py): the drift method, the shortage augmentation,
+    the PC's gate and the bound on the robot's port."""
+
+    drift: str = field(default="velocity", metadata=doc(
+        "—", one_of(DRIFT_METHODS), '"velocity" (eq. 21) or "position" (q_c - q_rd).'))
+    shortage: bool = field(default=True, metadata=doc(
+        "—", "true, false", "Passivity-shortage augmentation (eq. 24)."))
+    eta: float = field(default=0.6, metadata=doc(
+        "—", "[0, 1]", "The shortage share (eq. 25); 0 disables the augmentation."))
+    epsilon: float = field(default=1e-14, metadata=doc(
+        "—", ">= 0, finite", "Gate on |v|^2 or |f|^2 below which the PC does not divide."))
+    robot_w_max_J: float = field(default=1.0, metadata=doc(
+        "J", "> 0 (inf: no bound)", "The most energy the robot's port may hold for release (its W1); a "
+        "surplus is cut, so no burst of late packets releases more at once."))
+
+    def __post_init__(self) -> None:
+        choice(self.drift, DRIFT_METHODS, "drift")
+        if not 0.0 <= self.eta <= 1.0:
+            raise ConfigError(f"eta = {self.eta} must lie in [0, 1] (paper eq. 25)")
+        positive(self.epsilon, "epsilon", allow_zero=True)
+        if not self.robot_w_max_J > 0:
+            raise ConfigError(f"robot_w_max_J = {self.robot_w_max_J} must be > 0 [J] (inf: no bound)")
 
 
 class EnergyRobotSide:
@@ -46,8 +76,6 @@ class EnergyCloudSide:
     loop), then the controller's dissipation credited for the next step (eq. 24b). The command packet
     carries tau_c."""
 
-    requires = ("damping_power",)
-
     def __init__(self, port: PassivityPort, drift, eta: float, ts_s: float) -> None:
         self.port = port
         self.drift = drift
@@ -60,7 +88,7 @@ class EnergyCloudSide:
         self.drift.update(dq_c, dq_rd)
         return dq_c
 
-    def command(self, dq_c: np.ndarray, tau_c: np.ndarray, controller) -> np.ndarray:
+    def command(self, dq_c: np.ndarray, tau_c: np.ndarray, controller: DampingPower) -> np.ndarray:
         self.port.add_shortage(self.eta * self.ts * controller.damping_power)  # used from k+1 on (eq. 24b)
         return tau_c
 
@@ -68,16 +96,19 @@ class EnergyCloudSide:
         self.port.new_session()
 
 
-def _eta(tdpa) -> float:
-    return tdpa.eta if tdpa.shortage else 0.0
+def _eta(own: EnergyConfig) -> float:
+    return own.eta if own.shortage else 0.0
 
 
 register(Scheme(
     "energy",
-    robot=lambda t, n, ts, damping: EnergyRobotSide(
-        PassivityPort("impedance", ts, epsilon=t.epsilon, enabled=t.enabled, w_max=t.robot_w_max_J),
-        _eta(t) * ts * np.asarray(damping, dtype=float).reshape(n)),
-    cloud=lambda t, n, ts, drift: EnergyCloudSide(
-        PassivityPort("admittance", ts, epsilon=t.epsilon, enabled=t.enabled, w_max=math.inf), drift, _eta(t), ts),
-    drift_method=lambda t: t.drift,
+    config=EnergyConfig,
+    robot=lambda t, own, n, ts, damping: EnergyRobotSide(
+        PassivityPort("impedance", ts, epsilon=own.epsilon, enabled=t.enabled, w_max=own.robot_w_max_J),
+        _eta(own) * ts * np.asarray(damping, dtype=float).reshape(n)),
+    cloud=lambda t, own, n, ts, drift: EnergyCloudSide(
+        PassivityPort("admittance", ts, epsilon=own.epsilon, enabled=t.enabled, w_max=math.inf), drift,
+        _eta(own), ts),
+    drift_method=lambda own: own.drift,
+    requires=("damping_power",),
 ))

@@ -3,10 +3,37 @@ docs/WAVE.md)."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from common.channel import Scheme, register
+from common.controller import DampingMatrix
+from common.errors import ConfigError
+from common.schema import doc
 from common.wave_port import WavePort
+
+
+@dataclass(frozen=True)
+class WaveConfig:
+    """The wave scheme's own keys (common/channel/wave.py): the wave impedance and Remark 1's delay-rate bound."""
+
+    b: tuple[float, ...] = field(default=(5.0,), metadata=doc(
+        "N·m·s/rad", "one or more values > 0; 1 value or one per joint", "The wave impedance b."))
+    delay_rate_bound: float = field(default=0.0, metadata=doc(
+        "—", "[0, 1)", "Remark 1's d̄: a static gain sqrt(1 - d̄) on incoming waves."))
+
+    def __post_init__(self) -> None:
+        if not self.b or any(not b > 0 for b in self.b):
+            raise ConfigError(f"b = {list(self.b)} must be one or more values > 0 [N·m·s/rad]")
+        if not 0.0 <= self.delay_rate_bound < 1.0:
+            raise ConfigError(f"delay_rate_bound = {self.delay_rate_bound} must lie in [0, 1) (Remark 1)")
+
+    def wave_impedance(self, n: int) -> np.ndarray:
+        """b [N·m·s/rad], shape (n,)."""
+        if len(self.b) not in (1, n):
+            raise ConfigError(f"tdpa.wave.b needs 1 or {n} values, got {len(self.b)}")
+        return np.broadcast_to(np.asarray(self.b, dtype=float), (n,)).copy()
 
 
 class WaveRobotSide:
@@ -53,8 +80,6 @@ class WaveCloudSide:
     diverge once D / b > 1. The wave sent is ``v = -u - sqrt(2/b) (tau_rest - D dq_c)``, exactly the
     torque the port exchanged."""
 
-    requires = ("damping_matrix",)
-
     def __init__(self, port: WavePort, drift, b: np.ndarray) -> None:
         n = b.shape[0]
         self.port = port
@@ -75,7 +100,7 @@ class WaveCloudSide:
         self.port.send(self._v)
         return dq_c
 
-    def command(self, dq_c: np.ndarray, tau_c: np.ndarray, controller) -> np.ndarray:
+    def command(self, dq_c: np.ndarray, tau_c: np.ndarray, controller: DampingMatrix) -> np.ndarray:
         self.damping = controller.damping_matrix
         self.tau_rest = tau_c + self.damping @ dq_c
         return self._v
@@ -89,10 +114,13 @@ class WaveCloudSide:
 
 register(Scheme(
     "wave",
-    robot=lambda t, n, ts, damping: WaveRobotSide(
-        WavePort(ts, enabled=t.enabled, delay_rate_bound=t.delay_rate_bound), t.wave_impedance(n)),
-    cloud=lambda t, n, ts, drift: WaveCloudSide(
-        WavePort(ts, enabled=t.enabled, delay_rate_bound=t.delay_rate_bound), drift, t.wave_impedance(n)),
-    drift_method=lambda t: "position",  # its drift correction is the position channel
-    shared=lambda t, n: {"wave_b": t.wave_impedance(n).tolist()},  # both sides transform with the same b
+    config=WaveConfig,
+    robot=lambda t, own, n, ts, damping: WaveRobotSide(
+        WavePort(ts, enabled=t.enabled, delay_rate_bound=own.delay_rate_bound), own.wave_impedance(n)),
+    cloud=lambda t, own, n, ts, drift: WaveCloudSide(
+        WavePort(ts, enabled=t.enabled, delay_rate_bound=own.delay_rate_bound), drift, own.wave_impedance(n)),
+    drift_method=lambda own: "position",  # its drift correction is the position channel
+    # both sides transform with the same b ("wave_b": the digest's name for it, kept so digests do not change)
+    shared=lambda own, n: {"wave_b": own.wave_impedance(n).tolist()},
+    requires=("damping_matrix",),
 ))

@@ -1,0 +1,89 @@
+"""What a node did in one control cycle, as typed records whose field names are the run log's.
+
+The recorder (common/recorder.py) writes a record by field name, and the record types are the log's
+schema: :data:`FIELDS` is built from them. Which record a field belongs to says which node owns it,
+which is how a real run's two logs are merged (tdpa/merge.py):
+
+* the robot node logs :class:`PlantRecord` (the arm, as its shell sensed and drove it) and
+  :class:`RobotRecord` (its core: the command and the robot port);
+* the cloud node logs :class:`CloudRecord` (its core: the virtual robot, the controller, the cloud port);
+* every node logs the clock fields ``t`` [s] (the node's time: since its start, or the session's
+  start on the cloud) and ``t_clock`` [s] (the host's monotonic clock; = t in lockstep);
+* ``E_obs`` [J], the observed channel energy (eq. 9), needs both ports: lockstep logs it, and the
+  merge of a real run's logs computes it.
+
+A record refers to its node's arrays without copying them: write it in the cycle it was made.
+"""
+
+from __future__ import annotations
+
+import typing
+from typing import Annotated, NamedTuple
+
+import numpy as np
+
+Joints = Annotated[np.ndarray, "n"]  # one value per joint, shape (n,)
+Point = Annotated[np.ndarray, 3]  # a world-frame position, shape (3,)
+
+
+class PlantRecord(NamedTuple):
+    """The arm in a cycle, from the robot node's shell."""
+
+    q_r: Joints  # robot joints [rad]
+    dq_r: Joints  # [rad/s]
+    tau_r: Joints  # the torque applied, without gravity [N·m]
+    x_r: Point  # the tool at q_r [m]
+    f_contact: float  # normal contact force on the tool after the step [N]
+
+
+class RobotRecord(NamedTuple):
+    """The robot core in a cycle: the command it held and its port (``alpha``: the PC's coefficient)."""
+
+    tau_d: Joints  # the command as received (hold-last), before the PC [N·m]
+    alpha: float
+    E1_in: float  # robot port energies [J]
+    E1_out: float
+    E1_diss: float
+    S1: float  # its shortage credit [J]
+    W1: float  # its balance [J]
+
+    @classmethod
+    def of(cls, tau_d: np.ndarray, port) -> "RobotRecord":
+        """From the command and a port (common.channel.Port)."""
+        return cls(tau_d, port.coef, port.e_in, port.e_out, port.e_diss, port.shortage, port.w)
+
+
+class CloudRecord(NamedTuple):
+    """The cloud core in a cycle: the virtual robot, the controller and its port (``beta``: the PC's coefficient)."""
+
+    q_c: Joints  # the virtual robot [rad]
+    dq_c: Joints  # [rad/s]
+    q_rd: Joints  # the robot's position as last received [rad]
+    tau_c: Joints  # the controller's torque of this cycle [N·m]
+    x_ref: Point  # the reference [m]
+    x_c: Point  # the virtual robot's tool [m]; NaN before the session
+    drift: float  # |q_c - q_rd| [rad]
+    beta: float
+    E2_in: float  # cloud port energies [J]
+    E2_out: float
+    E2_diss: float
+    S2: float
+    W2: float
+
+
+CLOCK: tuple[str, ...] = ("t", "t_clock")
+RECORDS: tuple[type, ...] = (PlantRecord, RobotRecord, CloudRecord)
+ROBOT_FIELDS: tuple[str, ...] = CLOCK + PlantRecord._fields + RobotRecord._fields  # what the robot node logs
+CLOUD_FIELDS: tuple[str, ...] = CLOCK + CloudRecord._fields  # what the cloud node logs
+
+
+def _shape(tp) -> tuple[int | str, ...]:
+    return (typing.get_args(tp)[1],) if typing.get_origin(tp) is Annotated else ()
+
+
+# field -> per-cycle shape ("n" = joints), in the log's order
+FIELDS: dict[str, tuple[int | str, ...]] = {
+    **{name: () for name in CLOCK},
+    **{name: _shape(tp) for rec in RECORDS for name, tp in typing.get_type_hints(rec, include_extras=True).items()},
+    "E_obs": (),
+}
