@@ -19,7 +19,7 @@ which gives the virtual robot's velocity from the received state and, once the c
 vector the command carries; it never asks which scheme it is. The states are a transition table
 (:data:`TRANSITIONS`): ``waiting`` for a robot, ``active``, ``idle`` while the robot is lost.
 
-A state from a robot configured otherwise (another digest, common/shared_config.py) starts nothing; the
+A state from a robot configured otherwise (another digest, common/wire/shared_config.py) starts nothing; the
 cloud answers it with a command that carries only its own digest, which that robot drops and counts
 in turn, so both nodes name the mismatch.
 """
@@ -35,15 +35,15 @@ import numpy as np
 from cloud_node.controllers import build_controller
 from cloud_node.drift import DriftCompensator
 from cloud_node.model import PinocchioModel
-from common.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payload
-from common.config import Scenario
-from common.envelope import ROLE_CLOUD, Envelope, Security
+from common.wire.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payload
+from common.config.scenario import Scenario
+from common.wire.envelope import ROLE_CLOUD, Envelope, Security
 from common.channel import SCHEMES, CloudSide, Port
-from common.controller import Controller
-from common.receiver import Receiver
-from common.records import CloudRecord
-from common.reference import build_reference
-from common.shared_config import SharedConfig
+from common.control.controller import Controller
+from common.wire.receiver import Receiver
+from common.runtime.records import CloudRecord
+from common.control.reference import build_reference
+from common.wire.shared_config import SharedConfig
 from common.state_machine import StateMachine
 
 
@@ -79,7 +79,7 @@ class CloudCore:
     """Cloud side of the channel around a controller with ``compute(q, dq, x_ref, xd_ref)`` and ``reset()``.
 
     ``security``: how packets are authenticated; ``session``: this process's session id (random u64);
-    ``config``: the digest of what the robot must share with it (common/shared_config.py).
+    ``config``: the digest of what the robot must share with it (common/wire/shared_config.py).
     """
 
     def __init__(self, *, n_dof: int, ts_s: float, side: CloudSide, drift: DriftCompensator,

@@ -21,15 +21,15 @@ from typing import Callable
 
 
 from cloud_node.core import CloudCore
-from common.config import Scenario
-from common.envelope import Security, new_session_id
-from common.histogram import Histogram
-from common.node_report import LogWarning, begin_loop, cloud_figures, identity, log_figures, packets, rtt_ms, tell_mismatch
-from common.realtime import leave_loop
-from common.recorder import LogOptions
-from common.scheduler import FixedRateScheduler
-from common.status import STATUS_NAME, StatusFile, share
-from common.udp_endpoint import UdpEndpoint
+from common.config.scenario import Scenario
+from common.wire.envelope import Security, new_session_id
+from common.runtime.histogram import Histogram
+from common.runtime.node_report import LogWarning, begin_loop, cloud_figures, identity, log_figures, packets, rtt_ms, tell_mismatch
+from common.runtime.realtime import leave_loop
+from common.runtime.recorder import LogOptions
+from common.runtime.scheduler import FixedRateScheduler
+from common.runtime.status import STATUS_NAME, StatusFile, share
+from common.wire.udp_endpoint import UdpEndpoint
 
 LEAD_NS = 150_000  # wake this long after a state packet arrives (more than the spin, so that select sees it)
 PLL_GAIN = 0.05

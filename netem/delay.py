@@ -21,7 +21,7 @@ import math
 import random
 from statistics import NormalDist
 
-from common.config import DISTRIBUTIONS
+from common.config.netem import DISTRIBUTIONS
 from common.errors import LocalError
 
 _PARETO_A = 3.0

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from common.errors import EnvironmentFailure, RemoteError, TdpaError
-from common.histogram import Histogram
-from common.udp_endpoint import (MAX_DATAGRAM, SO_TIMESTAMPNS, STAMP_SPACE, enlarge_receive_buffer, kernel_stamp_ns,
+from common.runtime.histogram import Histogram
+from common.wire.udp_endpoint import (MAX_DATAGRAM, SO_TIMESTAMPNS, STAMP_SPACE, enlarge_receive_buffer, kernel_stamp_ns,
                                  resolve)
 from netem.link import Link
 from netem.spec import parse_spec
@@ -35,7 +35,7 @@ class DirectionStats:
     sent: int = 0
     dropped: int = 0
     send_errors: int = 0
-    # every packet's, in fixed memory (common/histogram.py): the percentiles cover the whole run
+    # every packet's, in fixed memory (common/runtime/histogram.py): the percentiles cover the whole run
     delays_us: Histogram = field(default_factory=Histogram)  # release - arrival [us]
     lateness_us: Histogram = field(default_factory=Histogram)  # release - due [us]
 

@@ -18,7 +18,7 @@ import difflib
 import re
 from dataclasses import dataclass
 
-from common.config import DISTRIBUTIONS, LINK_SCHEDULES as SCHEDULES, LOSS_MODELS, ORDERS, LinkSection
+from common.config.netem import DISTRIBUTIONS, LINK_SCHEDULES as SCHEDULES, LOSS_MODELS, ORDERS, LinkSection
 from common.errors import ConfigError
 from netem.delay import Delay
 from netem.link import Link

@@ -34,14 +34,14 @@ from typing import Iterable, NamedTuple
 
 import numpy as np
 
-from common.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payload
-from common.config import Scenario
-from common.envelope import ROLE_ROBOT, Envelope, Security
+from common.wire.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payload
+from common.config.scenario import Scenario
+from common.wire.envelope import ROLE_ROBOT, Envelope, Security
 from common.errors import ConfigError
 from common.channel import SCHEMES, Port, RobotSide
-from common.receiver import Receiver
-from common.records import RobotRecord
-from common.shared_config import SharedConfig
+from common.wire.receiver import Receiver
+from common.runtime.records import RobotRecord
+from common.wire.shared_config import SharedConfig
 from common.state_machine import StateMachine
 
 
@@ -81,7 +81,7 @@ class RobotCore:
     ``safe_damping`` [N·m·s/rad], shape (n,): the local damping of the ``waiting`` and ``safe``
     states; ``safe_after`` [cycles].
     ``security``: how packets are authenticated; ``session``: this process's session id (random u64);
-    ``config``: the digest of what the cloud must share with it (common/shared_config.py).
+    ``config``: the digest of what the cloud must share with it (common/wire/shared_config.py).
     ``events`` lists every safe-mode entry and exit and every new session with its cycle.
     """
 

@@ -68,7 +68,7 @@ class MujocoPlant:
 
     @classmethod
     def from_scenario(cls, scenario) -> "MujocoPlant":
-        """The plant of a :class:`common.config.Scenario` (MuJoCo loads ``robot.scene``)."""
+        """The plant of a :class:`common.config.scenario.Scenario` (MuJoCo loads ``robot.scene``)."""
         r = scenario.robot
         return cls(scenario.scene_path(), r.site, keyframe=r.keyframe, q0=r.q0, rate_limit=r.rate_limit_nm_s,
                    velocity_limits=r.velocity_limits_rad_s)

@@ -16,17 +16,17 @@ from typing import Callable
 
 import numpy as np
 
-from common.config import Scenario
-from common.envelope import Security, new_session_id
-from common.histogram import Histogram
-from common.node_report import (LogWarning, SuccessRate, begin_loop, identity, log_figures, packets, robot_figures,
+from common.config.scenario import Scenario
+from common.wire.envelope import Security, new_session_id
+from common.runtime.histogram import Histogram
+from common.runtime.node_report import (LogWarning, SuccessRate, begin_loop, identity, log_figures, packets, robot_figures,
                                  rtt_ms, tell_mismatch)
-from common.records import PlantRecord
-from common.realtime import leave_loop
-from common.recorder import LogOptions
-from common.scheduler import FixedRateScheduler
-from common.status import STATUS_NAME, StatusFile, share
-from common.udp_endpoint import UdpEndpoint
+from common.runtime.records import PlantRecord
+from common.runtime.realtime import leave_loop
+from common.runtime.recorder import LogOptions
+from common.runtime.scheduler import FixedRateScheduler
+from common.runtime.status import STATUS_NAME, StatusFile, share
+from common.wire.udp_endpoint import UdpEndpoint
 from robot_node.core import RobotCore
 from robot_node.plant import MujocoPlant
 

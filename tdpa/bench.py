@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from common.config import load_scenario
-from common.summary import write_summary
+from common.config.load import load_scenario
+from common.runtime.summary import write_summary
 from tdpa.lockstep import simulate
 
 SCENARIOS = ("planar-fig5", "fr3-circle")
@@ -111,14 +111,14 @@ SPIN_BURST_S, SPIN_PAUSE_S = 0.8, 0.2
 
 def floor_loop(duration_s: float, *, rt_priority: int | None, period_ns: int = 1_000_000) -> dict[str, Any]:
     """The machine's floor for a node's loop: a lone ``FixedRateScheduler`` loop with no work for
-    ``duration_s`` [s] under the nodes' policy (:func:`common.realtime.enter_loop`; run it in a child
+    ``duration_s`` [s] under the nodes' policy (:func:`common.runtime.realtime.enter_loop`; run it in a child
     process, the policy stays with the process). Returns ``stats()`` (period error [us], misses), the
     policy, ``success_rate``: libfranka's success rate of a loop with no work, the share of cycles the
     scheduler counted no miss in, and ``late_share``: the share of cycles that started more than half
     a period after their deadline, measured here apart from the scheduler's count (a check of it:
     the two agree but for cycles that slept through several slots, which count once here)."""
-    from common.realtime import enter_loop, leave_loop
-    from common.scheduler import FixedRateScheduler
+    from common.runtime.realtime import enter_loop, leave_loop
+    from common.runtime.scheduler import FixedRateScheduler
 
     n = max(2, round(duration_s * 1e9 / period_ns))
     sched = FixedRateScheduler(period_ns)
@@ -143,7 +143,7 @@ def stolen_time(duration_s: float, *, rt_priority: int | None, gap_ns: int = GAP
     ``duration_s`` [s] of spinning (SCHED_FIFO at ``rt_priority`` where permitted, in bursts of
     ``SPIN_BURST_S``), every gap above ``gap_ns`` [ns] counted stolen. Returns the stolen share of the
     spun time, the number of gaps and the longest [ms]."""
-    from common.realtime import try_realtime
+    from common.runtime.realtime import try_realtime
 
     realtime = try_realtime(rt_priority)
     clock = time.monotonic_ns
@@ -319,8 +319,8 @@ def _timed_stream(dest: tuple[str, int], recv_port: int, n: int, period_s: float
     import struct
     import threading
 
-    from common.scheduler import FixedRateScheduler
-    from common.udp_endpoint import SO_TIMESTAMPNS, STAMP_SPACE, kernel_stamp_ns
+    from common.runtime.scheduler import FixedRateScheduler
+    from common.wire.udp_endpoint import SO_TIMESTAMPNS, STAMP_SPACE, kernel_stamp_ns
 
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
@@ -427,9 +427,9 @@ def auth_bench(*, packets: int, out: Path, repeat: int = 7) -> str:
     """Per-packet cost of sealing and opening an FR3 state packet in each security mode [us], the
     median of ``repeat`` timings of ``packets`` packets each, with the codec's encode+decode (what
     every packet costs anyway) timed in the same run as the baseline."""
-    from common.codec import MAX_DOF, Decoder, StatePacket, encode, max_payload
-    from common.shared_config import SharedConfig
-    from common.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security, lockstep_security
+    from common.wire.codec import MAX_DOF, Decoder, StatePacket, encode, max_payload
+    from common.wire.shared_config import SharedConfig
+    from common.wire.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security, lockstep_security
 
     key = lockstep_security(0).key
     pkt = StatePacket(1, 2, 3, 4, 0.5, np.arange(7.0), np.ones(7))

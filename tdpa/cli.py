@@ -7,7 +7,8 @@ import sys
 
 import click
 
-from common.config import VARIANTS, load_scenario, preset_names
+from common.config.tdpa import VARIANTS
+from common.config.load import load_scenario, preset_names
 from common.errors import ConfigError, EnvironmentFailure, TdpaError
 
 
@@ -70,7 +71,7 @@ _log_options = [
 
 
 def _log(log_every: int, log_max_gb: float, log_chunk_rows: int):
-    from common.recorder import LogOptions
+    from common.runtime.recorder import LogOptions
 
     return LogOptions(every=log_every, chunk_rows=log_chunk_rows, max_bytes=log_max_gb * 1e9)
 
@@ -105,7 +106,7 @@ def sim(scenario: str, variants: list[str | None], overrides: tuple[str, ...], s
     """Run SCENARIO (a TOML file or a bundled preset) in deterministic lockstep simulation.
 
     Writes OUT/summary.json and the log, OUT/log/ (one .npy per field; `tdpa_cloud`'s
-    common.runlog.load(OUT) reads it all), in bounded memory, and prints one line per run.
+    common.runtime.runlog.load(OUT) reads it all), in bounded memory, and prints one line per run.
     A diverging run stops early and reports "stable": false; the exit code is still 0.
     """
     from tdpa.lockstep import simulate
@@ -147,8 +148,8 @@ Examples:
               help="Exit 1 with a one-line message when this file differs from what the code generates.")
 @click.pass_context
 def config_doc(ctx: click.Context, out: Path | None, check: Path | None) -> None:
-    """Render every scenario key (type, unit, default, valid values, meaning) from common/config.py as markdown."""
-    from common.config_doc import render, stale
+    """Render every scenario key (type, unit, default, valid values, meaning) from common/config/ as markdown."""
+    from common.config.doc import render, stale
 
     if out is not None and check is not None:
         raise click.UsageError("give --out or --check, not both")
@@ -194,7 +195,7 @@ def _presets(ctx: click.Context, param: click.Parameter, value: str) -> list[str
 
 
 def _schemes(ctx: click.Context, param: click.Parameter, value: str) -> list[str]:
-    from common.config import SCHEMES
+    from common.config.tdpa import SCHEMES
 
     return _names(value, SCHEMES, "scheme")
 
@@ -280,11 +281,14 @@ Examples:
   tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim, beside the machine's floor
   tdpa bench netem           # the shim's delay and loss accuracy against a loopback baseline
   tdpa bench fuzz --packets 200000 --duration 30   # a live run under attack against a clean one
-  tdpa bench auth            # per-packet cost of --insecure, the default MAC and --encrypt""")
-@click.argument("what", type=click.Choice(["lockstep", "realtime", "netem", "fuzz", "auth"]), default="lockstep")
+  tdpa bench auth            # per-packet cost of --insecure, the default MAC and --encrypt
+  tdpa bench soak --duration 3600   # an hour's real run: memory flat, every cycle on disk""")
+@click.argument("what", type=click.Choice(["lockstep", "realtime", "netem", "fuzz", "auth", "soak"]),
+                default="lockstep")
 @click.option("--repeat", type=click.IntRange(1), default=5, show_default=True, help="lockstep: runs per scenario.")
 @click.option("--duration", type=click.FloatRange(min=5), default=None,
-              help="realtime: seconds per run (default 60); fuzz: seconds per run (default 30).")
+              help="realtime: seconds per run (default 60); fuzz: seconds per run (default 30); "
+                   "soak: the run's length (default 3600).")
 @click.option("--packets", type=click.IntRange(100), default=None,
               help="netem: packets per case, four times as many for the loss case (default 5000); "
                    "fuzz: hostile datagrams (default 200000); auth: packets per timing (default 20000).")
@@ -301,6 +305,8 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
     fuzz: random and mutated datagrams at every port of a live run (needs CAP_NET_RAW to capture
     genuine packets), against a clean run: loop timing, tracking, and each datagram's drop reason.
     auth: what sealing and opening a packet costs in each security mode, against the codec's cost.
+    soak: one long real run through the shim with every process's resident memory sampled every 10 s:
+    memory flat after the first minute, every cycle's row on disk, percentiles over every cycle.
     """
     from tdpa.bench import auth_bench, fuzz_bench, lockstep_bench, netem_bench, realtime_bench
 
@@ -312,6 +318,10 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
         click.echo(netem_bench(packets=packets or 5000, out=out))
     elif what == "fuzz":
         click.echo(fuzz_bench(duration=duration or 30.0, packets=packets or 200_000, out=out))
+    elif what == "soak":
+        from tdpa.soak import report, soak
+
+        click.echo(report(soak(duration or 3600.0, out / "soak"), out / "soak"))
     else:
         click.echo(auth_bench(packets=packets or 20_000, out=out))
 
@@ -343,7 +353,7 @@ def _security_options(f):
 
 
 def _security(key_file: Path | None, insecure: bool, encrypt: bool):
-    from common.keyfile import security_from_options
+    from common.wire.keyfile import security_from_options
 
     security = security_from_options(key_file, insecure=insecure, encrypt=encrypt)
     if insecure:
@@ -376,8 +386,8 @@ def _node_options(f):
 def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...],
               out: Path, rt_priority: int | None, no_rt: bool, cpu: int | None, key_file: Path | None,
               insecure: bool, encrypt: bool, log_every: int, log_max_gb: float, log_chunk_rows: int) -> dict:
-    from common.shutdown import StopFlag
-    from common.udp_endpoint import parse_address
+    from common.runtime.shutdown import StopFlag
+    from common.wire.udp_endpoint import parse_address
 
     if kind == "robot":
         from robot_node.runner import run_robot as run_node
@@ -441,11 +451,11 @@ def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cl
     import os
     import time as _time
 
-    from common.node_report import NO_CLEAN_EXIT
-    from common.realtime import try_realtime
-    from common.shutdown import StopFlag
-    from common.summary import write_summary
-    from common.udp_endpoint import parse_address
+    from common.runtime.node_report import NO_CLEAN_EXIT
+    from common.runtime.realtime import try_realtime
+    from common.runtime.shutdown import StopFlag
+    from common.runtime.summary import write_summary
+    from common.wire.udp_endpoint import parse_address
     from netem.proxy import SPIN_FIFO_NS, SPIN_NS, UdpShim
     from netem.spec import parse_spec
 
@@ -488,7 +498,7 @@ def netem_set(control: str, up: str | None, down: str | None) -> None:
     import json
     import socket
 
-    from common.udp_endpoint import parse_address
+    from common.wire.udp_endpoint import parse_address
     from netem.spec import parse_spec
 
     request = {d: w for d, w in (("up", up), ("down", down)) if w is not None}
@@ -516,7 +526,7 @@ Examples:
 @click.option("--force", is_flag=True, help="Replace an existing file.")
 def keygen(file: Path, force: bool) -> None:
     """Write a fresh 256-bit pre-shared key to FILE (mode 0600) for --key-file."""
-    from common.keyfile import generate_key, write_key
+    from common.wire.keyfile import generate_key, write_key
 
     click.echo(f"wrote {write_key(file, generate_key(), overwrite=force)} (copy it to the other machine privately)")
 

@@ -1,6 +1,6 @@
 """Fault hooks of the lockstep simulation: a scenario's ``[[faults]]`` on its step grid.
 
-What a fault does to a process or a link (common/config.py, ``FaultSection``) happens here on virtual
+What a fault does to a process or a link (common/config/faults.py, ``FaultSection``) happens here on virtual
 time, so every session and safety rule runs deterministically, without a socket or a wall clock:
 
 * a **node** is running, **frozen** (no steps; its socket queues what arrives) or **dead** (no
@@ -20,7 +20,7 @@ from collections import deque
 from dataclasses import dataclass
 import math
 
-from common.config import FaultSection
+from common.config.faults import FaultSection
 from netem.channel import VirtualChannel
 
 RUNNING, FROZEN, DEAD = "running", "frozen", "dead"

@@ -26,12 +26,12 @@ from typing import Any
 
 import numpy as np
 
-from common.codec import MAX_DOF, max_payload
-from common.envelope import FLAG_ENCRYPT, FLAG_MAC, HEADER_BYTES, MAX_UDP_PAYLOAD, TAG_BYTES, VERSION
+from common.wire.codec import MAX_DOF, max_payload
+from common.wire.envelope import FLAG_ENCRYPT, FLAG_MAC, HEADER_BYTES, MAX_UDP_PAYLOAD, TAG_BYTES, VERSION
 from common.errors import EnvironmentFailure
-from common.udp_endpoint import SO_TIMESTAMPNS, STAMP_SPACE, kernel_stamp_ns
+from common.wire.udp_endpoint import SO_TIMESTAMPNS, STAMP_SPACE, kernel_stamp_ns
 
-# category -> the reason the receiving node gives (common.receiver.REASONS)
+# category -> the reason the receiving node gives (common.wire.receiver.REASONS)
 CATEGORIES: dict[str, str] = {
     "garbage": "bad_version",  # random bytes
     "oversize": "oversize",  # random bytes beyond any packet's size, up to the UDP maximum

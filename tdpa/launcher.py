@@ -24,12 +24,12 @@ import time
 from pathlib import Path
 from typing import Any, Sequence, TextIO
 
-from common.config import Scenario
-from common.envelope import Security
+from common.config.scenario import Scenario
+from common.wire.envelope import Security
 from common.errors import EnvironmentFailure
-from common.keyfile import generate_key, write_key
-from common.node_report import NO_CLEAN_EXIT, RUNNING
-from common.summary import write_summary
+from common.wire.keyfile import generate_key, write_key
+from common.runtime.node_report import NO_CLEAN_EXIT, RUNNING
+from common.runtime.summary import write_summary
 from tdpa.merge import merged_figures
 from tdpa.progress import watch
 

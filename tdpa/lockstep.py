@@ -20,14 +20,14 @@ from typing import Any, Callable
 import numpy as np
 
 from cloud_node.core import CloudCore
-from common.config import Scenario
-from common.envelope import lockstep_security
+from common.config.scenario import Scenario
+from common.wire.envelope import lockstep_security
 from common.errors import ConfigError
-from common.recorder import LogOptions, Recorder
-from common.records import PlantRecord
-from common.node_report import SuccessRate, cloud_figures, robot_figures
-from common.runlog import LOG_DIR, chunks
-from common.summary import PASSIVITY_TOL_J, TrackingStats, write_summary
+from common.runtime.recorder import LogOptions, Recorder
+from common.runtime.records import PlantRecord
+from common.runtime.node_report import SuccessRate, cloud_figures, robot_figures
+from common.runtime.runlog import LOG_DIR, chunks
+from common.runtime.summary import PASSIVITY_TOL_J, TrackingStats, write_summary
 from netem.channel import VirtualChannel
 from netem.link import LinkModel
 from netem.spec import build_link

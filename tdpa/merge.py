@@ -14,15 +14,15 @@ from typing import Any
 
 import numpy as np
 
-from common.records import CloudRecord
-from common.runlog import READ_CHUNK_ROWS, load
-from common.summary import TrackingStats
+from common.runtime.records import CloudRecord
+from common.runtime.runlog import READ_CHUNK_ROWS, load
+from common.runtime.summary import TrackingStats
 
 
 def merged_rows(r: dict[str, np.ndarray], c: dict[str, np.ndarray], *, start: int = 0, stop: int | None = None,
                 step: int = 1) -> dict[str, np.ndarray] | None:
     """Rows ``start:stop:step`` of the robot's log ``r`` from the cloud's first session cycle on, each
-    row with the fields the cloud owns (its :class:`~common.records.CloudRecord`) of the latest cloud
+    row with the fields the cloud owns (its :class:`~common.runtime.records.CloudRecord`) of the latest cloud
     cycle at or before it (log ``c``) and the channel's ``E_obs`` [J]; None without a session. Only
     those rows are read when the logs are memory-mapped (``c``'s clock is read whole)."""
     if not len(c["t"]) or not np.isfinite(c["x_ref"][0, 0]) or not len(r["t"]):
@@ -41,7 +41,7 @@ def merged_rows(r: dict[str, np.ndarray], c: dict[str, np.ndarray], *, start: in
 
 def merged_figures(robot_dir: Path, cloud_dir: Path, *, evaluation_start_s: float,
                    surface_z: float | None) -> dict[str, Any]:
-    """The run's tracking and passivity figures (common/summary.py) from the two nodes' folders, merged
+    """The run's tracking and passivity figures (common/runtime/summary.py) from the two nodes' folders, merged
     a chunk of rows at a time: a run of any length in bounded memory."""
     r, c = load(robot_dir), load(cloud_dir)
     # the evaluation window counts from the robot's first cycle, as lockstep counts from t = 0

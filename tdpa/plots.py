@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from common.errors import ConfigError  # noqa: E402
-from common.runlog import load  # noqa: E402
+from common.runtime.runlog import load  # noqa: E402
 from tdpa.merge import merged_rows  # noqa: E402
 from tdpa.sweep import aggregate  # noqa: E402
 

@@ -1,7 +1,7 @@
 """``tdpa run``'s progress: one status line a second from the nodes' ``status.json`` files.
 
 The nodes write theirs in the first cycle after each whole second of the host clock
-(common/status.py); the launcher reads both half a second later, so that it sees the same second of
+(common/runtime/status.py); the launcher reads both half a second later, so that it sees the same second of
 both. The tracking error is the robot's tool against the cloud's reference, ``|x_r - x_ref|`` in
 3-D (as the report's final error), from the two files when they were sampled at most
 ``PAIR_TOL_S`` apart on the host clock; else, and for whatever a node has not written yet, "—".
@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from common.status import STATUS_NAME, read_status
+from common.runtime.status import STATUS_NAME, read_status
 
 PAIR_TOL_S = 0.003  # robot and cloud samples this close on the host clock make one error [s]
 STALE_S = 1.5  # a status older than this [s] is not shown: the node stalled or ended

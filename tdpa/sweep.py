@@ -15,9 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from common.config import LinkSection, load_scenario
+from common.config.netem import LinkSection
+from common.config.load import load_scenario
 from common.errors import ConfigError
-from common.summary import write_summary
+from common.runtime.summary import write_summary
 from tdpa.report import figure
 
 COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_error_m", "final_error_m",

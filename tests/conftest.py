@@ -8,7 +8,8 @@ import time
 import pytest
 from click.testing import CliRunner
 
-from common.config import Scenario, load_scenario
+from common.config.scenario import Scenario
+from common.config.load import load_scenario
 
 
 @pytest.fixture
@@ -42,7 +43,7 @@ def find_free_base() -> int:
 @pytest.fixture
 def key_file(tmp_path):
     """A fresh pre-shared key file, as `tdpa keygen` writes it."""
-    from common.keyfile import generate_key, write_key
+    from common.wire.keyfile import generate_key, write_key
 
     return write_key(tmp_path / "test.key", generate_key())
 

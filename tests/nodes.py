@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from common import runlog
+from common.runtime import runlog
 
 FR3 = ["--set", "scenario.evaluation_start_s=1.0"]
 

@@ -11,9 +11,9 @@ import pytest
 from cloud_node.core import CloudCore
 from common.channel import SCHEMES, Scheme, register
 from common.channel.energy import EnergyCloudSide, EnergyRobotSide
-from common.config import load_scenario
-from common.envelope import lockstep_security
-from common.passivity_port import PassivityPort
+from common.config.load import load_scenario
+from common.wire.envelope import lockstep_security
+from common.channel.passivity_port import PassivityPort
 from robot_node.core import RobotCore
 from tdpa.lockstep import simulate
 

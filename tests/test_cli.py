@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import socket
 
-from common.runlog import rows_of
+from common.runtime.runlog import rows_of
 from tdpa.cli import main
 
 

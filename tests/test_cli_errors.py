@@ -13,7 +13,7 @@ import click
 import numpy as np
 import pytest
 
-from common.recorder import Recorder
+from common.runtime.recorder import Recorder
 from tdpa.cli import main
 
 INPUTS = {"run_dirs", "key_file", "check"}  # path parameters a command reads
@@ -192,7 +192,7 @@ def test_python_m_tdpa_refuses_bad_input_in_one_line(tmp_path, key_file) -> None
 
 
 def test_an_environment_failure_is_one_line_too(runner, monkeypatch) -> None:
-    monkeypatch.setattr("common.config.find_spec", lambda name: None)  # as if the configs package were missing
+    monkeypatch.setattr("common.config.load.find_spec", lambda name: None)  # as if the configs package were missing
     res = runner.invoke(main, ["presets"])
     assert res.exit_code == 2 and isinstance(res.exception, SystemExit)
     assert res.stderr == "error: the configs package is not installed; no bundled presets\n"

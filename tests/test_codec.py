@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from common.codec import (PROTOCOL_VERSION, CommandPacket, Decoder, StatePacket, encode)
+from common.wire.codec import (PROTOCOL_VERSION, CommandPacket, Decoder, StatePacket, encode)
 from common.errors import RemoteError
 
 N = 7

@@ -6,7 +6,9 @@ import json
 
 import pytest
 
-from common.config import (VARIANTS, VARIANT_SETTINGS, load_scenario, parse_override, preset_names)
+from common.config.build import parse_override
+from common.config.tdpa import VARIANTS, VARIANT_SETTINGS
+from common.config.load import load_scenario, preset_names
 from common.errors import ConfigError
 
 
@@ -89,7 +91,7 @@ def test_files_bad_and_missing(tmp_path) -> None:
 
 
 def test_model_found_beside_the_config_file(tmp_path) -> None:
-    from common.config import bundled_models_dir
+    from common.config.scenario import bundled_models_dir
 
     (tmp_path / "arm.xml").write_text((bundled_models_dir() / "planar2dof.xml").read_text())
     f = tmp_path / "s.toml"
@@ -103,7 +105,7 @@ def test_model_found_beside_the_config_file(tmp_path) -> None:
 def _copy_of_planar(tmp_path, tdpa: str = "", top: str = "", energy: str = "") -> str:
     """planar-fig5 as a file of its own, with ``tdpa`` lines added to its [tdpa], ``energy`` lines to its
     [tdpa.energy] and ``top`` before the tables."""
-    from common.config import presets_dir
+    from common.config.load import presets_dir
 
     text = (presets_dir() / "planar-fig5.toml").read_text(encoding="utf-8")
     assert text.count("[tdpa]\n") == 1 and text.count("[tdpa.energy]\n") == 1

@@ -6,8 +6,11 @@ import dataclasses
 import difflib
 from pathlib import Path
 
-from common import config
-from common.config_doc import COMMAND, render, stale, tables
+from common.config.faults import FAULT_KINDS, FaultSection
+from common.config.netem import DISTRIBUTIONS, LinkSection
+from common.config.scenario import ControllerSection, ReferenceSection, RobotSection, Scenario, ScenarioSection
+from common.config.tdpa import SCHEMES, VARIANTS, TdpaSection
+from common.config.doc import COMMAND, render, stale, tables
 from tdpa.cli import main
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "CONFIG.md"
@@ -18,7 +21,7 @@ def test_committed_doc_is_up_to_date() -> None:
 
 
 def test_a_changed_default_makes_the_doc_stale(monkeypatch) -> None:
-    field = {f.name: f for f in dataclasses.fields(config.ScenarioSection)}["duration_s"]
+    field = {f.name: f for f in dataclasses.fields(ScenarioSection)}["duration_s"]
     monkeypatch.setattr(field, "default", 11.0)  # what the doc reads; the class itself keeps 10.0
     diff = [line for line in difflib.unified_diff(DOC.read_text(encoding="utf-8").splitlines(),
                                                   render().splitlines(), lineterm="", n=0)
@@ -37,9 +40,9 @@ def test_every_key_of_every_table_is_documented() -> None:
     from common.channel.wave import WaveConfig
 
     found = {t.cls for t in tables()}
-    assert found == {config.Scenario, config.ScenarioSection, config.RobotSection, config.ControllerSection,
-                     CartesianImpedanceConfig, CartesianPDConfig, config.ReferenceSection, config.TdpaSection,
-                     EnergyConfig, WaveConfig, config.LinkSection, config.FaultSection}
+    assert found == {Scenario, ScenarioSection, RobotSection, ControllerSection,
+                     CartesianImpedanceConfig, CartesianPDConfig, ReferenceSection, TdpaSection,
+                     EnergyConfig, WaveConfig, LinkSection, FaultSection}
     for table in tables():
         for f in table.keys:
             for item in ("unit", "valid", "meaning"):
@@ -56,9 +59,9 @@ def test_choices_come_from_their_constants() -> None:
     keys = {(t.paths[0], f.name): f.metadata["valid"] for t in tables() for f in t.keys}
     from common.channel import DRIFT_METHODS
 
-    for key, choices in [(("tdpa", "scheme"), config.SCHEMES), (("tdpa.energy", "drift"), DRIFT_METHODS),
-                         (("netem.up", "distribution"), config.DISTRIBUTIONS),
-                         (("faults", "kind"), config.FAULT_KINDS), (("", "variant"), config.VARIANTS)]:
+    for key, choices in [(("tdpa", "scheme"), SCHEMES), (("tdpa.energy", "drift"), DRIFT_METHODS),
+                         (("netem.up", "distribution"), DISTRIBUTIONS),
+                         (("faults", "kind"), FAULT_KINDS), (("", "variant"), VARIANTS)]:
         assert keys[key] == ", ".join(f'"{c}"' for c in choices)
 
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from cloud_node.core import CloudCore
-from common.codec import CommandPacket, StatePacket, encode, max_payload
-from common.config import load_scenario
-from common.shared_config import SharedConfig
-from common.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security
+from common.wire.codec import CommandPacket, StatePacket, encode, max_payload
+from common.config.load import load_scenario
+from common.wire.shared_config import SharedConfig
+from common.wire.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security
 from robot_node.core import RobotCore
 
 Z = np.zeros(2)
@@ -42,7 +42,7 @@ def _state(seq: int, q, dq, e_in: float = 0.0, *, robot: int = ROBOT, to: int = 
 
 def _open(data: bytes, role: int, session: int):
     """What the peer reads out of a core's datagram: (frame, decoded packet)."""
-    from common.codec import Decoder
+    from common.wire.codec import Decoder
 
     frame = Envelope(role, SEC, session, max_payload=max_payload(2), config=CONFIG).open(data)
     return frame, Decoder(2).decode(frame.payload)

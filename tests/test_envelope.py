@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from common.codec import StatePacket, encode, max_payload
-from common.envelope import HEADER_BYTES, ROLE_CLOUD, ROLE_ROBOT, Envelope, Frame, Security
+from common.wire.codec import StatePacket, encode, max_payload
+from common.wire.envelope import HEADER_BYTES, ROLE_CLOUD, ROLE_ROBOT, Envelope, Frame, Security
 from common.errors import ConfigError
-from common.keyfile import generate_key, read_key, security_from_options, write_key
-from common.replay_window import ReplayWindow
-from common.shared_config import DIGEST_BYTES
+from common.wire.keyfile import generate_key, read_key, security_from_options, write_key
+from common.wire.replay_window import ReplayWindow
+from common.wire.shared_config import DIGEST_BYTES
 
 CONFIG = bytes(range(DIGEST_BYTES))  # any configuration digest both ends share
 

@@ -6,13 +6,13 @@ import socket
 
 import pytest
 
-from common.codec import Decoder
-from common.envelope import ROLE_ROBOT, Envelope, Security
+from common.wire.codec import Decoder
+from common.wire.envelope import ROLE_ROBOT, Envelope, Security
 from common.errors import ConfigError, EnvironmentFailure, LocalError, RemoteError, TdpaError
-from common.keyfile import write_key
-from common.replay_window import ReplayWindow
-from common.recorder import LogOptions, Recorder
-from common.shared_config import DIGEST_BYTES
+from common.wire.keyfile import write_key
+from common.wire.replay_window import ReplayWindow
+from common.runtime.recorder import LogOptions, Recorder
+from common.wire.shared_config import DIGEST_BYTES
 from netem.proxy import UdpShim
 
 SEC = Security("mac", bytes(range(32)))

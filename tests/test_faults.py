@@ -14,7 +14,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from common.config import FaultSection, load_scenario
+from common.config.faults import FaultSection
+from common.config.load import load_scenario
 from common.errors import ConfigError
 from tdpa.lockstep import simulate
 

@@ -11,7 +11,8 @@ from hypothesis import given, settings, strategies as st
 
 from cloud_node.controllers.cartesian_impedance import CartesianImpedance
 from cloud_node.model import PinocchioModel
-from common.config import bundled_models_dir, load_scenario
+from common.config.scenario import bundled_models_dir
+from common.config.load import load_scenario
 from robot_node.plant import MujocoPlant
 from tdpa.lockstep import simulate
 

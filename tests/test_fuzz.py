@@ -7,12 +7,12 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from common.codec import MAX_DOF, StatePacket, encode, max_payload
-from common.envelope import ROLE_CLOUD, ROLE_ROBOT, TAG_BYTES, HEADER_BYTES, Envelope, Security
+from common.wire.codec import MAX_DOF, StatePacket, encode, max_payload
+from common.wire.envelope import ROLE_CLOUD, ROLE_ROBOT, TAG_BYTES, HEADER_BYTES, Envelope, Security
 from common.errors import EnvironmentFailure
-from common.config import load_scenario
-from common.receiver import REASONS
-from common.shared_config import DIGEST_BYTES
+from common.config.load import load_scenario
+from common.wire.receiver import REASONS
+from common.wire.shared_config import DIGEST_BYTES
 from netem.spec import build_link
 from tdpa.fuzz import CATEGORIES, HostileFactory, LoopbackSniffer, fuzz_run
 from tdpa.lockstep import simulate

@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from common.config import load_scenario
+from common.config.load import load_scenario
 from nodes import FR3, summary, tdpa
 from tdpa.lockstep import simulate
 

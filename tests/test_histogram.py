@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from common.errors import LocalError
-from common.histogram import Histogram
+from common.runtime.histogram import Histogram
 
 
 def test_small_values_are_exact() -> None:

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from common.config import load_scenario
-from common.runlog import FIELDS, load
+from common.config.load import load_scenario
+from common.runtime.runlog import FIELDS, load
 from tdpa.lockstep import simulate
 
 REQUIRED = ["scenario", "variant", "seed", "steps", "sim_time_s", "wall_s", "realtime_factor",

@@ -7,7 +7,7 @@ import statistics
 
 import pytest
 
-from common.config import LinkSection
+from common.config.netem import LinkSection
 from common.errors import LocalError
 from netem.channel import VirtualChannel
 from netem.delay import Delay

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from common.node_report import SuccessRate, port_figures
-from common.passivity_port import PassivityPort
+from common.runtime.node_report import SuccessRate, port_figures
+from common.channel.passivity_port import PassivityPort
 
 
 def test_a_deficit_the_torque_limits_left_counts_and_the_gates_does_not() -> None:

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from common.errors import LocalError
-from common.passivity_port import PassivityPort
+from common.channel.passivity_port import PassivityPort
 
 TS = 0.5
 

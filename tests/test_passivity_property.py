@@ -11,8 +11,8 @@ import random
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from common.config import load_scenario
-from common.summary import PASSIVITY_TOL_J
+from common.config.load import load_scenario
+from common.runtime.summary import PASSIVITY_TOL_J
 from tdpa.lockstep import simulate
 
 TS_NS = 1_000_000

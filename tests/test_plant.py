@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cloud_node.model import PinocchioModel
-from common.config import bundled_models_dir
+from common.config.scenario import bundled_models_dir
 from common.errors import ConfigError
 from robot_node.plant import MujocoPlant
 

@@ -10,11 +10,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from common.config import load_scenario
-from common.controller import ControllerPlugin, controllers, register
+from common.config.load import load_scenario
+from common.control.controller import ControllerPlugin, controllers, register
 from common.errors import ConfigError
-from common.schema import doc, positive
-from common.shared_config import SharedConfig
+from common.config.fields import doc, positive
+from common.wire.shared_config import SharedConfig
 from tdpa.cli import main
 
 

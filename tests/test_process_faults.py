@@ -14,7 +14,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from common.runlog import FLUSH_EVERY_ROWS, load
+from common.runtime.runlog import FLUSH_EVERY_ROWS, load
 from nodes import FR3, start_node, summary, tdpa, wait_rows, wait_running
 
 pytestmark = pytest.mark.realtime

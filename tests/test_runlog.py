@@ -11,11 +11,11 @@ import sys
 import numpy as np
 import pytest
 
-from common.config import load_scenario
+from common.config.load import load_scenario
 from common.errors import ConfigError, LocalError
-from common.recorder import LogOptions, Recorder
-from common.records import FIELDS, PlantRecord
-from common.runlog import LOG_DIR, ColumnWriter, load, rows_of
+from common.runtime.recorder import LogOptions, Recorder
+from common.runtime.records import FIELDS, PlantRecord
+from common.runtime.runlog import LOG_DIR, ColumnWriter, load, rows_of
 from tdpa.lockstep import simulate
 
 
@@ -81,8 +81,8 @@ def test_a_failed_write_leaves_a_readable_log_and_says_why(tmp_path) -> None:
 import resource, signal, sys
 sys.path[:0] = {sys.path!r}
 import numpy as np
-from common.recorder import LogOptions, Recorder
-from common.records import PlantRecord
+from common.runtime.recorder import LogOptions, Recorder
+from common.runtime.records import PlantRecord
 signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
 rec = Recorder(2, folder={str(tmp_path)!r}, options=LogOptions(chunk_rows=50))

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from common.config import load_scenario
-from common.runlog import load
+from common.config.load import load_scenario
+from common.runtime.runlog import load
 from tdpa.lockstep import simulate
 from nodes import FR3, start_node, summary, tdpa, wait_rows
 

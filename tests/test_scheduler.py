@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from common.errors import LocalError
-from common.scheduler import FixedRateScheduler
+from common.runtime.scheduler import FixedRateScheduler
 
 MS = 1_000_000
 

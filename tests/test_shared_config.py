@@ -1,5 +1,5 @@
 """Both nodes agree on what they must share or refuse each other: every frame carries a digest of the
-scheme, joints, period, model and the scheme's parameters (common/shared_config.py)."""
+scheme, joints, period, model and the scheme's parameters (common/wire/shared_config.py)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from cloud_node.core import CloudCore
-from common.config import load_scenario
-from common.envelope import lockstep_security
-from common.runlog import load
-from common.shared_config import SharedConfig, describe
+from common.config.load import load_scenario
+from common.wire.envelope import lockstep_security
+from common.runtime.runlog import load
+from common.wire.shared_config import SharedConfig, describe
 from nodes import summary, tdpa
 from robot_node.core import RobotCore
 from robot_node.plant import MujocoPlant

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from common.errors import ConfigError
-from common.runlog import LOG_DIR, ColumnWriter, RunLog
-from common.status import STATUS_NAME, StatusFile, read_status, share
+from common.runtime.runlog import LOG_DIR, ColumnWriter, RunLog
+from common.runtime.status import STATUS_NAME, StatusFile, read_status, share
 from nodes import summary, tdpa
 from tdpa import progress
 from tdpa.plots import real_run_figure

@@ -7,9 +7,9 @@ import json
 
 import pytest
 
-from common.config import load_scenario
+from common.config.load import load_scenario
 from common.errors import ConfigError
-from common.runlog import load
+from common.runtime.runlog import load
 from tdpa.cli import main
 from tdpa.sweep import COLUMNS, RunSpec, network_overrides, preset_overrides, run_one
 

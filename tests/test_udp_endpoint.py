@@ -7,8 +7,8 @@ import socket
 import pytest
 
 from common.errors import ConfigError, EnvironmentFailure
-from common.realtime import try_realtime
-from common.udp_endpoint import UdpEndpoint, parse_address
+from common.runtime.realtime import try_realtime
+from common.wire.udp_endpoint import UdpEndpoint, parse_address
 
 pytestmark = pytest.mark.realtime
 

@@ -9,10 +9,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from cloud_node.core import CloudCore
-from common.codec import CommandPacket, Decoder, StatePacket, encode, max_payload
-from common.config import load_scenario
-from common.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security
-from common.wave_port import WavePort
+from common.wire.codec import CommandPacket, Decoder, StatePacket, encode, max_payload
+from common.config.load import load_scenario
+from common.wire.envelope import ROLE_CLOUD, ROLE_ROBOT, Envelope, Security
+from common.channel.wave_port import WavePort
 from robot_node.core import RobotCore
 from tdpa.lockstep import simulate
 

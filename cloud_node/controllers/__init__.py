@@ -1,4 +1,4 @@
-"""The bundled cloud controllers, each a plugin (common/controller.py) selected by ``controller.name`` and
+"""The bundled cloud controllers, each a plugin (common/control/controller.py) selected by ``controller.name`` and
 passive w.r.t. (-dq_c, tau_c).
 
 This package is the project's ``tdpa_cloud.controllers`` entry point (pyproject.toml): importing it
@@ -11,8 +11,8 @@ import importlib
 import pkgutil
 
 from cloud_node.model import PinocchioModel
-from common.config import ControllerSection
-from common.controller import Controller, controllers
+from common.config.scenario import ControllerSection
+from common.control.controller import Controller, controllers
 
 for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")

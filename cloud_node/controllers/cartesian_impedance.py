@@ -20,9 +20,9 @@ import numpy as np
 import pinocchio as pin
 
 from cloud_node.model import PinocchioModel
-from common.controller import ControllerPlugin, register
+from common.control.controller import ControllerPlugin, register
 from common.errors import ConfigError
-from common.schema import doc, positive
+from common.config.fields import doc, positive
 
 _LAMBDA2 = 1e-8  # (damping of the pseudo-inverse)^2: regularises only near singularities
 

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cloud_node.model import PinocchioModel
-from common.controller import ControllerPlugin, register
+from common.control.controller import ControllerPlugin, register
 from common.errors import ConfigError
-from common.schema import doc, positive
+from common.config.fields import doc, positive
 
 AXES = "xyz"
 

@@ -15,8 +15,8 @@ Both hold ``port``, their passivity observer/controller, whose energies and figu
 summaries read, and restart its accounting in ``new_session``.
 
 A scheme's own keys are a frozen dataclass (``Scheme.config``) in the subtable ``[tdpa.<name>]``;
-``[tdpa]`` itself holds only what every scheme has (common.config.TdpaSection). ``Scheme.requires``
-names the controller capabilities (common/controller.py) its cloud side reads, checked when the
+``[tdpa]`` itself holds only what every scheme has (common.config.tdpa.TdpaSection). ``Scheme.requires``
+names the controller capabilities (common/control/controller.py) its cloud side reads, checked when the
 scenario loads.
 """
 
@@ -27,17 +27,17 @@ from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 import numpy as np
 
-from common.controller import CAPABILITIES
+from common.control.controller import CAPABILITIES
 from common.errors import LocalError
 
-if TYPE_CHECKING:  # only for the annotations: common.config imports this package
-    from common.config import TdpaSection
+if TYPE_CHECKING:  # only for the annotations: common.config.tdpa imports this package
+    from common.config.tdpa import TdpaSection
 
 DRIFT_METHODS: tuple[str, ...] = ("velocity", "position")  # what drift_method may give (cloud_node/drift.py)
 
 
 class Port(Protocol):
-    """What the cores, logs and summaries read of a side's PO/PC (energies [J]; common.node_report)."""
+    """What the cores, logs and summaries read of a side's PO/PC (energies [J]; common.runtime.node_report)."""
 
     e_in: float
     e_out: float
@@ -95,7 +95,7 @@ class Scheme:
     """One scheme: ``config``, the frozen dataclass of its own keys ([tdpa.<name>]); its two sides'
     factories, given the common [tdpa] section and that config (``own``); the drift method (one of
     :data:`DRIFT_METHODS`) its cloud side corrects with; the parameters both sides must share (in every
-    frame's digest, common/shared_config.py); the controller capabilities its cloud side reads."""
+    frame's digest, common/wire/shared_config.py); the controller capabilities its cloud side reads."""
 
     name: str
     config: type

@@ -1,5 +1,5 @@
 """The energy scheme: the first paper's TDPA, an impedance-type PC on the robot and an admittance-type
-PC on the cloud (common/passivity_port.py; docs/ARCHITECTURE.md, "The TDPA")."""
+PC on the cloud (common/channel/passivity_port.py; docs/ARCHITECTURE.md, "The TDPA")."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from common.channel import DRIFT_METHODS, Scheme, register
-from common.controller import DampingPower
+from common.control.controller import DampingPower
 from common.errors import ConfigError
-from common.passivity_port import PassivityPort
-from common.schema import choice, doc, one_of, positive
+from common.channel.passivity_port import PassivityPort
+from common.config.fields import choice, doc, one_of, positive
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The wave scheme: wave variables with the wave-domain PO/PC of the second paper (common/wave_port.py;
+"""The wave scheme: wave variables with the wave-domain PO/PC of the second paper (common/channel/wave_port.py;
 docs/WAVE.md)."""
 
 from __future__ import annotations
@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from common.channel import Scheme, register
-from common.controller import DampingMatrix
+from common.control.controller import DampingMatrix
 from common.errors import ConfigError
-from common.schema import doc
-from common.wave_port import WavePort
+from common.config.fields import doc
+from common.channel.wave_port import WavePort
 
 
 @dataclass(frozen=True)

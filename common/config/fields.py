@@ -1,7 +1,8 @@
 """What a config dataclass is made of: each key's documentation (:func:`doc`) and the value checks.
 
-Apart from common/config.py so that the plugins' own config dataclasses (common/channel/,
-cloud_node/controllers/) use them without importing common.config, which imports their registries.
+Apart from the sections (common/config/) so that the plugins' own config dataclasses (common/channel/,
+cloud_node/controllers/) use them without importing common.config.tdpa or common.config.scenario, which
+import their registries.
 """
 
 from __future__ import annotations

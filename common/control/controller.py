@@ -1,7 +1,7 @@
 """Cloud controllers as plugins: a controller is one class, one config dataclass and one :func:`register`.
 
 ``controller.name`` selects a plugin; the rest of ``[controller]`` are the keys of its config dataclass
-(each with :func:`common.schema.doc` metadata and its own ``__post_init__`` checks). A plugin declares
+(each with :func:`common.config.fields.doc` metadata and its own ``__post_init__`` checks). A plugin declares
 the optional capabilities (:data:`CAPABILITIES`) its controller provides; a channel scheme declares
 the ones it reads (``Scheme.requires``), and the scenario refuses a pair that does not fit when it loads.
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from common.config import Scenario
+    from common.config.scenario import Scenario
 
 _WIRE = struct.Struct("<4sHI4s4s")
 DIGEST_BYTES = _WIRE.size  # 18

@@ -57,9 +57,9 @@ def read_key(path: Path) -> bytes:
 
 
 def security_from_options(key_file: Path | None, *, insecure: bool, encrypt: bool):
-    """The :class:`~common.envelope.Security` of a node's command line: ``--key-file`` (or
+    """The :class:`~common.wire.envelope.Security` of a node's command line: ``--key-file`` (or
     ``TDPA_KEY_FILE``), ``--insecure``, ``--encrypt``."""
-    from common.envelope import Security
+    from common.wire.envelope import Security
 
     if insecure:
         if encrypt:

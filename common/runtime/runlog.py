@@ -1,6 +1,6 @@
 """The run log: every cycle's record on disk, one ``.npy`` file per field, written in bounded memory.
 
-A run folder's log is ``OUT/log/<field>.npy``, one file per field of :data:`common.records.FIELDS`
+A run folder's log is ``OUT/log/<field>.npy``, one file per field of :data:`common.runtime.records.FIELDS`
 (units, shapes and which node owns each: docs/SUMMARIES.md), first axis the row. Any numpy opens a
 field alone, lazily: ``np.load("OUT/log/q_r.npy", mmap_mode="r")``. :func:`load` reads them all, as
 memory maps, and :func:`to_dataframe` gives pandas a table.
@@ -8,7 +8,7 @@ memory maps, and :func:`to_dataframe` gives pandas a table.
 :class:`ColumnWriter` appends rows to the files and, after each append, rewrites every file's header
 with its new row count. So the files are complete ``.npy`` files after every append: a ``kill -9``
 leaves every row up to the last append, and a write that fails (a full disk) leaves every row up to
-the one before. The recorder (common/recorder.py) appends every ``FLUSH_EVERY_ROWS`` rows from a
+the one before. The recorder (common/runtime/recorder.py) appends every ``FLUSH_EVERY_ROWS`` rows from a
 small window in memory. A failed write stops the log, not the run: :attr:`ColumnWriter.failed` says
 why, and the node reports it. A corrupt or foreign log raises :class:`~common.errors.ConfigError`
 naming it; a ``log.npz`` of an earlier version is still read.
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import ConfigError
-from common.records import FIELDS
+from common.runtime.records import FIELDS
 
 LOG_DIR = "log"  # a run folder's log, one file per field
 FLUSH_EVERY_ROWS = 100  # rows per append: what a kill -9 may lose at most (0.1 s at 1 kHz)

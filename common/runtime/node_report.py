@@ -9,17 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
-from common.config import Scenario
-from common.envelope import Security
+from common.config.scenario import Scenario
+from common.wire.envelope import Security
 from common.channel import Port
-from common.histogram import Histogram
-from common.realtime import enter_loop
-from common.recorder import LogOptions, Recorder
-from common.scheduler import FixedRateScheduler
-from common.receiver import Receiver
-from common.status import InPlaceFile
-from common.summary import PASSIVITY_TOL_J, summary_json
-from common.udp_endpoint import UdpEndpoint
+from common.runtime.histogram import Histogram
+from common.runtime.realtime import enter_loop
+from common.runtime.recorder import LogOptions, Recorder
+from common.runtime.scheduler import FixedRateScheduler
+from common.wire.receiver import Receiver
+from common.runtime.status import InPlaceFile
+from common.runtime.summary import PASSIVITY_TOL_J, summary_json
+from common.wire.udp_endpoint import UdpEndpoint
 
 
 NO_CLEAN_EXIT = "no clean exit: the process crashed or was killed (this is its start-up summary)"
@@ -27,7 +27,7 @@ RUNNING = "no clean exit yet: running (this summary is rewritten every 5 s; a ki
 
 
 def packets(endpoint: UdpEndpoint, rx: Receiver) -> dict:
-    """Sent, received, applied, and every dropped datagram under its reason (common.receiver.REASONS)."""
+    """Sent, received, applied, and every dropped datagram under its reason (common.wire.receiver.REASONS)."""
     c = rx.counters
     dropped = c.dropped()
     return {"sent": endpoint.sent, "send_errors": endpoint.send_errors, "received": c.received,
@@ -122,7 +122,7 @@ class LiveSummary:
     """A node's ``summary.json``: written at the start (it says the run has not ended: a kill -9
     leaves it), rewritten every ``SUMMARY_EVERY_NS`` while the run goes on, so a long run can be
     watched (``watch cat OUT/robot/summary.json``), and written at the end. Rewritten in place
-    (common/status.py, :class:`~common.status.InPlaceFile`), from the loop's slack."""
+    (common/runtime/status.py, :class:`~common.runtime.status.InPlaceFile`), from the loop's slack."""
 
     def __init__(self, out: Path, ident: dict) -> None:
         self.file = InPlaceFile(out / "summary.json")
@@ -147,7 +147,7 @@ class LiveSummary:
 def begin_loop(out: Path, n_dof: int, ident: dict, sched: FixedRateScheduler, rt_priority: int | None,
                cpu: int | None, log: LogOptions) -> tuple[Recorder, LiveSummary, dict]:
     """Everything between a node's set-up and its first cycle: the start-up summary, the recorder that
-    streams the log to ``out/log/`` as ``log`` says, the real-time policy (:func:`common.realtime.enter_loop`), the 'ready' file a launcher waits for, the
+    streams the log to ``out/log/`` as ``log`` says, the real-time policy (:func:`common.runtime.realtime.enter_loop`), the 'ready' file a launcher waits for, the
     first deadline. Returns the recorder, the live summary and the policy that took effect."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "log.npz").unlink(missing_ok=True)  # a folder of an earlier version reused: never leave its log

@@ -34,7 +34,7 @@ from common.errors import LocalError
 class WavePort:
     """One side's wave PO/PC. Energies [J], ``ts_s`` [s]; waves [sqrt(W)], shape (n,).
 
-    The figures mirror :class:`~common.passivity_port.PassivityPort`: ``e_in`` (sent), ``e_out``
+    The figures mirror :class:`~common.channel.passivity_port.PassivityPort`: ``e_in`` (sent), ``e_out``
     (what the incoming waves would have drawn), ``e_diss`` (what the static gain and the PC took out of
     them), ``e_peer`` (the peer's sent energy, running max), ``w = e_peer - (e_out - e_diss)`` (the
     balance: >= 0 while the PC is enabled), ``coef`` (1 - the PC's scale of this step's wave),

@@ -1,7 +1,7 @@
 """The one recorder: lockstep and both nodes write their cycles' records into the run log by field name.
 
 With a folder, the recorder streams: it keeps a window of rows in memory (``WINDOW_CHUNKS`` chunks)
-and appends a chunk of ``chunk_rows`` rows to the folder's log (common/runlog.py) at a time, so its
+and appends a chunk of ``chunk_rows`` rows to the folder's log (common/runtime/runlog.py) at a time, so its
 memory is the same for a run of any length, and every row reaches the disk. Without one it keeps every row in memory, for ``capacity``
 rows (a short lockstep run that a test or a benchmark reads back).
 """
@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from common.errors import LocalError
-from common.runlog import FLUSH_EVERY_ROWS, LOG_DIR, ColumnWriter, RunLog, load
+from common.runtime.runlog import FLUSH_EVERY_ROWS, LOG_DIR, ColumnWriter, RunLog, load
 
 WINDOW_CHUNKS = 8  # chunks a streaming recorder keeps in memory: 800 rows (0.8 s, 0.5 MB for 7 joints) by default
 

@@ -8,7 +8,7 @@ reports the change through ``peer_session`` and ``session_changes``, for the cor
 accounting. With ``require_ack`` (the robot) only frames addressed to this node's own session count:
 a command computed for an earlier robot process is never applied.
 
-Configuration: a frame whose digest (common/shared_config.py) is not ours comes from a peer that runs
+Configuration: a frame whose digest (common/wire/shared_config.py) is not ours comes from a peer that runs
 another scheme, robot or period; it is dropped as ``config_mismatch`` before it can start a session,
 and ``mismatch`` names what differs, once; ``refused`` says the last ``take`` dropped one, so the node
 can tell its peer (a misconfigured peer learns of it from our packets' digest in turn).
@@ -23,11 +23,11 @@ from collections import deque
 from dataclasses import dataclass, fields
 from typing import Iterable
 
-from common.codec import Decoder, Packet
-from common.envelope import ROLE_NAMES, Envelope, Frame
+from common.wire.codec import Decoder, Packet
+from common.wire.envelope import ROLE_NAMES, Envelope, Frame
 from common.errors import RemoteError
-from common.replay_window import ReplayWindow
-from common.shared_config import describe
+from common.wire.replay_window import ReplayWindow
+from common.wire.shared_config import describe
 
 # why a datagram was dropped, in the order the checks run
 REASONS: tuple[str, ...] = (
@@ -39,7 +39,7 @@ REASONS: tuple[str, ...] = (
     "mode_mismatch",  # MAC-only vs encrypted vs insecure: the peer is configured differently
     "wrong_role",  # not sent by the peer's role (e.g. our own packets reflected back)
     "forged",  # the MAC or the AEAD tag does not verify: altered, forged, truncated or another key
-    "config_mismatch",  # authenticated, but the peer runs another scheme, robot or period (common/shared_config.py)
+    "config_mismatch",  # authenticated, but the peer runs another scheme, robot or period (common/wire/shared_config.py)
     "other_session",  # from a retired peer session, or (robot) addressed to another incarnation of us
     "replayed",  # a sequence number already seen in this session: a replay or a network duplicate
     "stale",  # older than the newest packet held (reordered or too old): not applied

@@ -1,4 +1,4 @@
-"""docs/CONFIG.md, rendered from the scenario dataclasses' field metadata (:func:`common.schema.doc`),
+"""docs/CONFIG.md, rendered from the scenario dataclasses' field metadata (:func:`common.config.fields.doc`),
 with a table per plugin config (each channel scheme's subtable, each controller's keys) from the registries.
 
 ``tdpa config-doc`` prints it, ``--out FILE`` writes it, ``--check FILE`` says whether FILE is stale.
@@ -14,7 +14,8 @@ import typing
 from pathlib import Path
 from typing import Any
 
-from common.config import VARIANT_SETTINGS, VARIANTS, Scenario
+from common.config.tdpa import VARIANT_SETTINGS, VARIANTS
+from common.config.scenario import Scenario
 
 COMMAND = "tdpa config-doc --out docs/CONFIG.md"
 COLUMNS = ("key", "type", "unit", "default", "valid", "meaning")
@@ -130,7 +131,7 @@ def render() -> str:
     lines = [
         "# Scenario configuration",
         "",
-        f"<!-- Generated from common/config.py by `{COMMAND}` (`make config-doc`); do not edit by hand. -->",
+        f"<!-- Generated from common/config/ by `{COMMAND}` (`make config-doc`); do not edit by hand. -->",
         "",
         "A scenario is a TOML file or a bundled preset (`tdpa presets`). Its settings are layered: the file, "
         "then a variant's `[tdpa]` switches, then `--set KEY=VALUE` overrides (e.g. "

@@ -2,7 +2,7 @@
 
 Absolute deadlines (``next += period``, never ``sleep(period)``): it sleeps until ``spin_ns`` before
 the deadline, then spins. Every cycle's period error and compute time go into fixed-size histograms
-(common/histogram.py), so the percentiles cover every cycle of a run of any length in constant memory.
+(common/runtime/histogram.py), so the percentiles cover every cycle of a run of any length in constant memory.
 A cycle that starts more than half a period after its deadline is *missed*; when a cycle overruns by
 whole periods, each skipped slot is missed too and the schedule stays on its grid (no burst to catch
 up). libfranka stops after 20 consecutive missed cycles; the caller treats that as fatal.
@@ -18,7 +18,7 @@ import time
 from typing import Callable
 
 from common.errors import LocalError
-from common.histogram import Histogram
+from common.runtime.histogram import Histogram
 
 HISTOGRAM_BITS = 50  # values up to 2**50 ns (13 days) at 0.1 %, 340 kB a histogram
 SPIN_FIFO_NS = 80_000  # under SCHED_FIFO a sleep wakes within tens of us: spin less, share the CPUs
@@ -106,7 +106,7 @@ class FixedRateScheduler:
             "period_error_us": {"p50": err.percentile(50) / 1e3, "p99": err.percentile(99) / 1e3,
                                 "p999": err.percentile(99.9) / 1e3, "max": err.max / 1e3},
             "compute_us": {"p50": comp.percentile(50) / 1e3, "p99": comp.percentile(99) / 1e3,
-                           "max": comp.max / 1e3, "off_cpu_max": self.off_cpu_max_ns / 1e3},
+                           "max": comp.max / 1e3, "off_cpu_max": self.off_cpu_max_ns / 1e3, "samples": comp.total},
             "missed_deadlines": self.missed,
             "max_consecutive_missed": self.max_consecutive_missed,
         }

@@ -3,7 +3,7 @@
 Wire format (little-endian), in front of the codec's msgpack payload::
 
     version u8 (0xA2) | flags u8 | body length u16 | sender session u64 | peer session u64 | seq u64 |
-    configuration digest (18 bytes, common/shared_config.py)
+    configuration digest (18 bytes, common/wire/shared_config.py)
     body (payload, or ChaCha20-Poly1305 ciphertext with its 16-byte tag) | MAC tag (16 bytes, mac mode)
 
 flags: bits 0-1 the sender's role (:class:`Role`: 1 robot, 2 cloud; 3 is free for a third node), bit 2
@@ -30,7 +30,7 @@ from enum import IntEnum
 from typing import Literal, NamedTuple
 
 from common.errors import EnvironmentFailure, LocalError
-from common.shared_config import DIGEST_BYTES
+from common.wire.shared_config import DIGEST_BYTES
 
 VERSION = 0xA2  # 0xA1 had no configuration digest
 
@@ -107,7 +107,7 @@ class Envelope:
     role: this node's role (ROLE_ROBOT or ROLE_CLOUD); session: this process's session id (u64, != 0);
     max_payload: the longest codec payload the peer can legitimately send [bytes]; longer frames are
     dropped as oversize before any other work. config: this node's configuration digest
-    (:meth:`common.shared_config.SharedConfig.digest`), sent in every frame.
+    (:meth:`common.wire.shared_config.SharedConfig.digest`), sent in every frame.
     """
 
     def __init__(self, role: int, security: Security, session: int, *, max_payload: int, config: bytes) -> None:
@@ -153,7 +153,7 @@ class Envelope:
         return header + payload
 
     def open(self, data: bytes) -> Frame | str:
-        """The frame in ``data``, or the reason it is dropped (see :data:`common.receiver.REASONS`)."""
+        """The frame in ``data``, or the reason it is dropped (see :data:`common.wire.receiver.REASONS`)."""
         n = len(data)
         if n > self.max_datagram:
             return "oversize"

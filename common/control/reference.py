@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from common.config import ReferenceSection
+if TYPE_CHECKING:  # only for the annotation: common.config.scenario sits above common.control
+    from common.config.scenario import ReferenceSection
 
 
 class PointReference:

@@ -36,7 +36,7 @@ def enter_loop(sched, rt_priority: int | None, cpu: int | None) -> dict:
     """Prepare a process for its 1 kHz loop: real-time policy where permitted (then a shorter spin,
     since a SCHED_FIFO sleep wakes within tens of us), and no collector pauses: start-up objects are
     frozen and the collector is off, as the loop makes no reference cycles. Undo with :func:`leave_loop`."""
-    from common.scheduler import SPIN_FIFO_NS
+    from common.runtime.scheduler import SPIN_FIFO_NS
 
     got = try_realtime(rt_priority, cpu)
     if got["policy"] == "SCHED_FIFO":

@@ -1,6 +1,6 @@
 """What a node did in one control cycle, as typed records whose field names are the run log's.
 
-The recorder (common/recorder.py) writes a record by field name, and the record types are the log's
+The recorder (common/runtime/recorder.py) writes a record by field name, and the record types are the log's
 schema: :data:`FIELDS` is built from them. Which record a field belongs to says which node owns it,
 which is how a real run's two logs are merged (tdpa/merge.py):
 

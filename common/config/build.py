@@ -1,0 +1,124 @@
+"""Building the typed config sections from plain dicts (parsed TOML): coercing each value to its field's
+type, rejecting unknown keys with a close-match suggestion, and the ``--set KEY=VALUE`` overrides.
+
+A section that holds plugins' keys builds itself (``from_table``) with these helpers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+import types
+import typing
+from typing import Any, Mapping
+
+from common.errors import ConfigError, LocalError
+
+
+def _coerce(tp: Any, value: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(args[0], value, key)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{key} must be a table, got {type(value).__name__}")
+        return build(tp, value, prefix=f"{key}.")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} must be true or false")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {value!r} must be an integer")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key} = {value!r} must be a number")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} must be a string")
+        return value
+    if origin is tuple:
+        items = value if isinstance(value, (list, tuple)) else [value]
+        (item_tp, _) = typing.get_args(tp)
+        if item_tp is Any:  # numbers or lists of numbers (matrices)
+            return tuple(_coerce(tuple[float, ...], v, key) if isinstance(v, (list, tuple))
+                         else _coerce(float, v, key) for v in items)
+        return tuple(_coerce(item_tp, v, key) for v in items)
+    raise LocalError(f"{key}: unsupported type {tp}")  # a programming error, named for the reader
+
+
+def build(cls: type, data: Mapping[str, Any], *, prefix: str = "") -> Any:
+    """Build dataclass ``cls`` from ``data``, rejecting unknown keys with a close-match suggestion. A class
+    with a ``from_table(data, prefix)`` classmethod builds itself: a section that holds plugins' keys."""
+    if hasattr(cls, "from_table"):
+        return cls.from_table(data, prefix)
+    return _build_fields(cls, data, prefix=prefix)
+
+
+def _keys(cls: type) -> list[str]:
+    """The keys of a table of ``cls``: its fields but ``source`` and the plugins' (built by from_table)."""
+    return [f.name for f in dataclasses.fields(cls) if f.name != "source" and not f.metadata.get("plugins")]
+
+
+def _build_fields(cls: type, data: Mapping[str, Any], *, prefix: str, **built: Any) -> Any:
+    """``cls`` from ``data``, whose keys must be among :func:`_keys`, and the fields ``built`` already."""
+    hints = typing.get_type_hints(cls)
+    names = _keys(cls)
+    for key in data:
+        if key not in names:
+            raise _unknown_key(key, prefix, names)
+    kwargs = {k: _coerce(hints[k], v, f"{prefix}{k}") for k, v in data.items()}
+    try:
+        return cls(**kwargs, **built)
+    except ConfigError as exc:  # section checks name their field; add where the section sits
+        raise ConfigError(f"{prefix}{exc}") from None
+
+
+def _unknown_key(key: str, prefix: str, names: list[str], elsewhere: Mapping[str, str] | None = None,
+                 whose: str = "") -> ConfigError:
+    """``prefix + key`` is none of ``names``: the error, with a close match among them and ``elsewhere``
+    (a key -> its whole path in another table), and the valid ones (as ``whose`` keys, when given)."""
+    paths = {**(elsewhere or {}), **{n: prefix + n for n in names}}
+    hint = difflib.get_close_matches(key, list(paths), n=1)
+    extra = f"; did you mean '{paths[hint[0]]}'?" if hint else ""
+    valid = f"{whose} keys: {', '.join(names)}" if whose else f"valid: {', '.join(prefix + n for n in names)}"
+    return ConfigError(f"unknown key '{prefix}{key}'{extra} ({valid})")
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``KEY=VALUE`` (dotted key, TOML value; a bare word is a string)."""
+    key, sep, raw = text.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not part for part in key.split(".")):
+        raise ConfigError(f"--set '{text}': expected KEY=VALUE, e.g. tdpa.energy.eta=0.5 or netem.up.delay_ms=20")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.split("."), value
+
+
+def _set(tree: dict[str, Any], path: list[str], value: Any) -> None:
+    node = tree
+    for part in path[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set {'.'.join(path)}: '{part}' is a value, not a table")
+        node = child
+    node[path[-1]] = value
+
+
+def _has(tree: Mapping[str, Any], path: list[str]) -> bool:
+    """Whether ``tree`` holds a value at ``path``."""
+    node: Any = tree
+    for part in path:
+        if not isinstance(node, Mapping) or part not in node:
+            return False
+        node = node[part]
+    return True

@@ -1,0 +1,220 @@
+"""The whole scenario (:class:`Scenario`) and its sections of what is run: [scenario], [robot],
+[controller] and [reference]; the [tdpa], [netem] and [[faults]] sections have their own modules.
+
+A controller's own keys are the rest of ``[controller]`` (common/control/controller.py), built from the
+live registry (``ControllerSection.from_table``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib.util import find_spec
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from common.errors import ConfigError, EnvironmentFailure, LocalError
+from common.channel import SCHEMES as CHANNEL_SCHEMES
+from common.control.controller import controllers
+from common.config.build import _coerce, _keys, _unknown_key, build
+from common.config.faults import FaultSection
+from common.config.fields import choice, doc, one_of, positive
+from common.config.netem import NetemSection
+from common.config.tdpa import CUSTOM, VARIANTS, TdpaSection, variant_of
+
+REFERENCE_KINDS: tuple[str, ...] = ("point", "circle")
+
+
+@dataclass(frozen=True)
+class ScenarioSection:
+    """What is run, for how long, at which control period."""
+
+    name: str = field(default="unnamed", metadata=doc(
+        "—", "any string", "The run's name in reports and output folders; a file without one gets the file's stem."))
+    description: str = field(default="", metadata=doc("—", "any string", "One line, listed by `tdpa presets`."))
+    duration_s: float = field(default=10.0, metadata=doc(
+        "s", "> 0, finite", "Simulated time of a lockstep run; `tdpa run` sets it to its --duration."))
+    ts_s: float = field(default=0.001, metadata=doc("s", "> 0, finite", "Control period (1 kHz: 0.001)."))
+    seed: int = field(default=0, metadata=doc(
+        "—", "any integer", "Seed of the channel models; `--seed` overrides it."))
+    evaluation_start_s: float = field(default=0.0, metadata=doc(
+        "s", "[0, duration_s)", "Start of the tracking-error window (MSE), which runs from here to the end."))
+
+    def __post_init__(self) -> None:
+        positive(self.duration_s, "duration_s")
+        positive(self.ts_s, "ts_s")
+        if not 0.0 <= self.evaluation_start_s < self.duration_s:
+            raise ConfigError(f"evaluation_start_s = {self.evaluation_start_s} must lie in [0, duration_s = "
+                              f"{self.duration_s}); set scenario.evaluation_start_s for a shorter run")
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration_s / self.ts_s))
+
+
+@dataclass(frozen=True)
+class RobotSection:
+    """The robot: its models, initial joints, limits and safe mode."""
+
+    model: str = field(default="planar2dof.xml", metadata=doc(
+        "—", "a bundled model name or an MJCF path", "The robot's MJCF, which Pinocchio loads: a name in "
+        "robot_node/models or a path (relative to the config file's folder, else to the working directory)."))
+    scene: str = field(default="", metadata=doc(
+        "—", "empty, or as model", "An MJCF that includes the robot plus its environment, which MuJoCo loads; "
+        "empty: the model."))
+    site: str = field(default="tool", metadata=doc("—", "a site of the model", "The tool site's name."))
+    keyframe: str = field(default="home", metadata=doc(
+        "—", "any string", "The keyframe the joints start from when q0 is empty (zeros if the model has none)."))
+    q0: tuple[float, ...] = field(default=(), metadata=doc(
+        "rad", "empty, or one value per joint", "Initial joints; empty: from keyframe."))
+    max_joint_speed_rad_s: float = field(default=20.0, metadata=doc(
+        "rad/s", "> 0, finite", "A run whose joint speed norm |dq_r| exceeds this is declared diverged."))
+    rate_limit_nm_s: float = field(default=0.0, metadata=doc(
+        "N·m/s", ">= 0, finite (0: none)", "Torque-rate limit of the commanded torque."))
+    velocity_limits_rad_s: tuple[float, ...] = field(default=(), metadata=doc(
+        "rad/s", "empty, or one value > 0, finite per joint", "Joint speed limits, counted when exceeded; "
+        "empty: not checked."))
+    safe_damping_nms: tuple[float, ...] = field(default=(5.0,), metadata=doc(
+        "N·m·s/rad", "each > 0, finite; 1 value or one per joint", "The local joint damping applied before a "
+        "session and in safe mode (one value broadcasts)."))
+    safe_after_cycles: int = field(default=20, metadata=doc(
+        "cycles", ">= 1", "Cycles without a fresh command before safe mode (libfranka stops after 20)."))
+
+    def __post_init__(self) -> None:
+        positive(self.max_joint_speed_rad_s, "max_joint_speed_rad_s")
+        for v in self.safe_damping_nms:
+            positive(v, "safe_damping_nms")
+        if self.safe_after_cycles < 1:
+            raise ConfigError(f"safe_after_cycles = {self.safe_after_cycles} must be >= 1")
+        positive(self.rate_limit_nm_s, "rate_limit_nm_s", allow_zero=True)
+        for v in self.velocity_limits_rad_s:
+            positive(v, "velocity_limits_rad_s")
+
+
+@dataclass(frozen=True)
+class ControllerSection:
+    """The cloud's controller: ``name`` picks a plugin (common/control/controller.py; the bundled ones are in
+    cloud_node/controllers/), and the other keys of [controller] are that controller's own (a table each, below)."""
+
+    name: str = field(default="cartesian_pd", metadata=doc(
+        "—", "a registered controller (the tables below)", "The controller, by name."))
+    params: Any = field(default=None, metadata={"plugins": True})  # its config dataclass; None: the defaults
+
+    def __post_init__(self) -> None:
+        plugins = controllers()
+        choice(self.name, tuple(plugins), "name")
+        config = plugins[self.name].config
+        if self.params is None:
+            object.__setattr__(self, "params", config())  # frozen: the one write, at construction
+        elif not isinstance(self.params, config):
+            raise LocalError(f"controller params {type(self.params).__name__} do not fit controller "
+                             f"'{self.name}' (its config is {config.__name__})")
+
+    @classmethod
+    def from_table(cls, data: Mapping[str, Any], prefix: str) -> "ControllerSection":
+        """[controller]: ``name``, then the named controller's own keys, built by its config dataclass."""
+        plugins = controllers()
+        name = _coerce(str, data.get("name", cls.name), f"{prefix}name")
+        choice(name, tuple(plugins), f"{prefix}name")
+        own = _keys(plugins[name].config)
+        for key in data:
+            if key == "name" or key in own:
+                continue
+            if any(key in _keys(p.config) for p in plugins.values()):
+                raise ConfigError(f"{prefix}{key}: not a key of controller '{name}' (its keys: {', '.join(own)})")
+            raise _unknown_key(key, prefix, ["name", *own])
+        return cls(name, build(plugins[name].config, {k: v for k, v in data.items() if k != "name"}, prefix=prefix))
+
+    @classmethod
+    def plugin_tables(cls) -> list[tuple[str, str, type]]:
+        """For docs/CONFIG.md: (subtable: none, the condition, the config) per registered controller, by name."""
+        return [("", f'name = "{name}"', plugin.config) for name, plugin in sorted(controllers().items())]
+
+
+@dataclass(frozen=True)
+class ReferenceSection:
+    """The tool's reference: a point to regulate to, or a circle (center to depth_m: kind "circle" only)."""
+
+    kind: str = field(default="point", metadata=doc(
+        "—", one_of(REFERENCE_KINDS), '"point": regulation to point; "circle": a circle in the horizontal plane '
+        "through center."))
+    point: tuple[float, ...] = field(default=(0.5, 0.0, 0.5), metadata=doc("m", "3 values", "The point (x, y, z)."))
+    center: tuple[float, ...] = field(default=(0.5, 0.0, 0.21), metadata=doc(
+        "m", "3 values", "The circle's center (x, y, z)."))
+    radius_m: float = field(default=0.1, metadata=doc(
+        "m", ">= 0, finite", "The circle's radius; it runs counter-clockwise from center + (radius, 0, 0)."))
+    period_s: float = field(default=5.0, metadata=doc("s", "> 0, finite", "Time of one lap."))
+    depth_m: float = field(default=0.0, metadata=doc(
+        "m", "any number", "The commanded depth below the circle's plane (into a table)."))
+
+    def __post_init__(self) -> None:
+        choice(self.kind, REFERENCE_KINDS, "kind")
+        for key in ("point", "center"):
+            if len(getattr(self, key)) != 3:
+                raise ConfigError(f"{key} needs 3 values [m], got {len(getattr(self, key))}")
+        positive(self.radius_m, "radius_m", allow_zero=True)
+        positive(self.period_s, "period_s")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole scenario. ``source`` is the file it came from (None for built ones); ``variant`` is not
+    passed but derived from ``tdpa`` (:func:`variant_of`), so every summary names what actually ran."""
+
+    scenario: ScenarioSection = field(default_factory=ScenarioSection)
+    robot: RobotSection = field(default_factory=RobotSection)
+    controller: ControllerSection = field(default_factory=ControllerSection)
+    reference: ReferenceSection = field(default_factory=ReferenceSection)
+    tdpa: TdpaSection = field(default_factory=TdpaSection)
+    netem: NetemSection = field(default_factory=NetemSection)
+    faults: tuple[FaultSection, ...] = ()
+    variant: str = field(default="modified", init=False, metadata=doc(
+        "—", one_of(VARIANTS), "Named [tdpa] switches (table below) that fill the ones the file's [tdpa] "
+        "leaves out; `--variant` sets them over the file's instead. A run reports the variant its switches "
+        f'match, else "{CUSTOM}".'))
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "variant", variant_of(self.tdpa))  # frozen: the one write, at construction
+        plugin = controllers()[self.controller.name]
+        missing = [c for c in CHANNEL_SCHEMES[self.tdpa.scheme].requires if c not in plugin.provides]
+        if missing:
+            raise ConfigError(f"tdpa.scheme = '{self.tdpa.scheme}' needs the controller's {', '.join(missing)}, "
+                              f"which controller '{plugin.name}' does not provide")
+        if self.tdpa.drift_compensation:
+            # Schur check without the model: a full matrix is checked here, a diagonal per entry.
+            k = np.asarray(self.tdpa.k_pos, dtype=float)
+            self.tdpa.check_schur(self.scenario.ts_s, k.shape[0] if k.ndim == 2 else k.size)
+
+    def model_path(self) -> Path:
+        """The robot's MJCF (``robot.model``), for Pinocchio: a path (relative to the config's folder) or a bundled name."""
+        return self._find_model(self.robot.model, "robot.model")
+
+    def scene_path(self) -> Path:
+        """The MJCF that MuJoCo loads: ``robot.scene``, or the model when empty."""
+        return self._find_model(self.robot.scene, "robot.scene") if self.robot.scene else self.model_path()
+
+    def _find_model(self, name: str, key: str) -> Path:
+        candidates = []
+        given = Path(name).expanduser()
+        if given.is_absolute():
+            candidates.append(given)
+        else:
+            if self.source:
+                candidates.append(Path(self.source).parent / given)
+            candidates.append(Path.cwd() / given)
+            candidates.append(bundled_models_dir() / given)
+        for c in candidates:
+            if c.is_file():
+                return c.resolve()
+        names = sorted(p.name for p in bundled_models_dir().glob("*.xml"))
+        raise ConfigError(f"{key} = '{name}' not found; bundled models: {', '.join(names)}")
+
+
+def bundled_models_dir() -> Path:
+    """robot_node/models, located without importing any node code."""
+    spec = find_spec("robot_node")
+    if spec is None or not spec.submodule_search_locations:
+        raise EnvironmentFailure("the robot_node package is not installed; cannot find bundled models")
+    return Path(next(iter(spec.submodule_search_locations))) / "models"
