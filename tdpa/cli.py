@@ -220,7 +220,7 @@ Examples:
 @click.option("--seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1 per point.")
 @click.option("--jobs", type=click.IntRange(1), default=None, help="Worker processes (default: CPU count).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key, for every run.")
-@click.option("--keep-logs", is_flag=True, help="Keep every run's log.npz and summary.json under OUT/runs/.")
+@click.option("--keep-logs", is_flag=True, help="Keep every run's log (log/) and summary.json under OUT/runs/.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/sweep-SCENARIO).")
 def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[str], variants: list[str], seeds: int,

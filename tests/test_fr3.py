@@ -158,16 +158,20 @@ def test_impedance_controller_is_passive(seed: int, scale: float) -> None:
     ctl.compute(q, np.zeros(7), x_ref, np.zeros(3))
     ctl.q_n = START + rng.uniform(-0.3, 0.3, 7)  # a posture error to drive the tank
     s0 = storage(q)
-    delivered = throughput = 0.0
+    delivered = euler = 0.0
     for k in range(5000):
         dq = scale * np.sin(freq * k * ts + phase)
         tau = ctl.compute(q, dq, x_ref, np.zeros(3))
         delivered += ts * float(dq @ tau)
-        throughput += ts * abs(float(dq @ tau))
+        # explicit Euler on q: the springs' work, taken at the step's start, exceeds their potential's
+        # drop by the curvature term 1/2 dq^T H dq ts^2 per step, H ~ J^T K J (Gauss-Newton)
+        jdq = ctl._jac @ dq
+        euler += 0.5 * ts * ts * float(jdq @ (ctl.k6 * jdq))
         q = q + ts * dq
     assert ctl.tank >= 0.0
-    # explicit Euler on q leaves an O(ts) relative error on the energy exchanged
-    assert delivered <= s0 - storage(q) + 1e-6 + 1e-3 * throughput
+    # measured: that excess is 0.72-1.05 times the Gauss-Newton term over 13 random cases; the
+    # tolerance it had before (0.1 % of the energy exchanged) failed at slow motion (seed 21533, scale 0.125)
+    assert delivered <= s0 - storage(q) + 1e-6 + 1.5 * euler
 
 
 @pytest.mark.parametrize("variant", ["baseline", "modified"])

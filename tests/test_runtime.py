@@ -32,8 +32,9 @@ def _run(tmp_path: Path, free_base, *extra: str, duration: float = 5.0) -> tuple
 
 
 def test_no_shim_summaries_agree_and_nothing_is_lost(tmp_path, free_base) -> None:
-    run, robot, cloud = _run(tmp_path, free_base, duration=3.0)
-    assert robot["cycles"] == 3000 and robot["ended"] == "duration" and cloud["ended"] == "duration"
+    # a tiny chunk and window (7 and 56 rows): every cycle still reaches the disk
+    run, robot, cloud = _run(tmp_path, free_base, "--log-chunk-rows", "7", duration=5.0)
+    assert robot["cycles"] == 5000 and robot["ended"] == "duration" and cloud["ended"] == "duration"
     rp, cp = robot["packets"], cloud["packets"]
     # what one sent, the other received: loopback loses nothing while both run
     assert 0 < cp["received"] <= rp["sent"] and 0 < rp["received"] <= cp["sent"]

@@ -173,5 +173,5 @@ class LogWarning:
 
     def check(self, recorder: Recorder) -> None:
         if recorder.failed and not self.told:
-            print(f"{self.node}: {recorder.failed}", file=sys.stderr)
+            print(f"{self.node}: warning: {recorder.failed}", file=sys.stderr)
             self.told = True

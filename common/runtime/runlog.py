@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common.errors import ConfigError
+from common.errors import ConfigError, EnvironmentFailure
 from common.runtime.records import FIELDS
 
 LOG_DIR = "log"  # a run folder's log, one file per field
@@ -55,7 +55,8 @@ def _header(rows: int, shape: tuple[int, ...]) -> bytes:
 class ColumnWriter:
     """Appends rows to ``folder/<field>.npy`` for every field; ``max_bytes``: stop past this much data.
 
-    ``rows``: the rows every file holds; ``failed``: why the log stopped ("" while it goes on).
+    ``rows``: the rows every file holds; ``error``: why the log stopped, an environment failure the
+    node reports without ending the run (None while it goes on).
     """
 
     def __init__(self, folder: Path, n_dof: int, *, max_bytes: float = float("inf")) -> None:
@@ -64,7 +65,7 @@ class ColumnWriter:
         self.row_bytes = 8 * sum(int(np.prod(s)) for s in self.shapes.values())
         self.max_bytes = max_bytes
         self.rows = 0
-        self.failed = ""
+        self.error: EnvironmentFailure | None = None
         self._fds: dict[str, int] = {}
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -75,8 +76,13 @@ class ColumnWriter:
         except OSError as exc:
             self._fail(f"cannot create the log in {self.folder}: {exc.strerror}")
 
+    @property
+    def failed(self) -> str:
+        """Why the log stopped ("" while it goes on)."""
+        return str(self.error) if self.error else ""
+
     def _fail(self, reason: str) -> None:
-        self.failed = reason
+        self.error = EnvironmentFailure(reason)
         self.close()
 
     def append(self, blocks: dict[str, list[np.ndarray]]) -> None:
