@@ -3,8 +3,9 @@
 A thin shell: the fixed-rate scheduler wakes it, it drains the socket, steps the plant and the core,
 sends the state packet, and records the cycle. SIGINT/SIGTERM end the loop; the log and the summary
 are always written. The log streams to ``out/log/`` every 100 cycles in bounded memory, so a kill -9
-loses at most the last 0.1 s and a run may last any time; the summary is rewritten every 5 s. The robot's safety does not depend on the cloud: before a session and in safe mode
-it applies local joint damping; a joint speed above ``robot.max_joint_speed_rad_s`` ends control for
+loses at most the last 0.1 s and a run may last any time; the summary is rewritten every 5 s. The
+robot's safety does not depend on the cloud: before a session and in safe mode it applies local
+joint damping; a joint speed above ``robot.max_joint_speed_rad_s`` ends control for
 the rest of the run (local damping, ``stable: false``).
 """
 
@@ -19,8 +20,8 @@ import numpy as np
 from common.config.scenario import Scenario
 from common.wire.envelope import Security, new_session_id
 from common.runtime.histogram import Histogram
-from common.runtime.node_report import (LogWarning, SuccessRate, begin_loop, identity, log_figures, packets, robot_figures,
-                                 rtt_ms, tell_mismatch)
+from common.runtime.node_report import (LogWarning, SuccessRate, begin_loop, identity, log_figures, packets,
+                                         robot_figures, rtt_ms, tell_mismatch)
 from common.runtime.records import PlantRecord
 from common.runtime.realtime import leave_loop
 from common.runtime.recorder import LogOptions
@@ -29,6 +30,7 @@ from common.runtime.status import STATUS_NAME, StatusFile, share
 from common.wire.udp_endpoint import UdpEndpoint
 from robot_node.core import RobotCore
 from robot_node.plant import MujocoPlant
+
 
 def _status(status: StatusFile, core: RobotCore, x_r: np.ndarray, t_s: float, rtts: list[int], cycles: int) -> dict:
     """This second's ``status.json``: the node time ``t_s`` [s], the tool position ``x_r`` [m] of this

@@ -15,42 +15,67 @@ from typing import Any
 import numpy as np
 
 from common.runtime.records import CloudRecord
-from common.runtime.runlog import READ_CHUNK_ROWS, load
+from common.runtime.runlog import READ_CHUNK_ROWS, load, read_rows
 from common.runtime.summary import TrackingStats
 
 
-def merged_rows(r: dict[str, np.ndarray], c: dict[str, np.ndarray], *, start: int = 0, stop: int | None = None,
-                step: int = 1) -> dict[str, np.ndarray] | None:
-    """Rows ``start:stop:step`` of the robot's log ``r`` from the cloud's first session cycle on, each
-    row with the fields the cloud owns (its :class:`~common.runtime.records.CloudRecord`) of the latest cloud
-    cycle at or before it (log ``c``) and the channel's ``E_obs`` [J]; None without a session. Only
-    those rows are read when the logs are memory-mapped (``c``'s clock is read whole)."""
-    if not len(c["t"]) or not np.isfinite(c["x_ref"][0, 0]) or not len(r["t"]):
-        return None  # a cloud logs from its session's first cycle on
-    rows = {k: np.asarray(v[start:stop:step]) for k, v in r.items()}
-    idx = np.searchsorted(c["t_clock"], rows["t_clock"], side="right") - 1  # latest cloud cycle <= robot's
+def merged_rows(r: dict[str, np.ndarray], c: dict[str, np.ndarray], clock: np.ndarray, *, start: int = 0,
+                stop: int | None = None, step: int = 1) -> dict[str, np.ndarray]:
+    """Rows ``start:stop`` of the robot's log ``r`` (of them, those whose index is a multiple of
+    ``step``), each with the fields the cloud owns (its
+    :class:`~common.runtime.records.CloudRecord`) of the latest cloud cycle at or before it (log ``c``,
+    whose ``t_clock`` is ``clock``) and the channel's ``E_obs`` [J]; rows before the cloud's first cycle
+    are left out. Only those rows, and the cloud rows they need, are read (common.runtime.runlog.read_rows)."""
+    rows = read_rows(r, start, len(r["t"]) if stop is None else stop)
+    if step > 1:
+        rows = {k: v[(-start) % step::step] for k, v in rows.items()}
+    idx = np.searchsorted(clock, rows["t_clock"], side="right") - 1  # latest cloud cycle <= robot's
     ok = idx >= 0
     rows = {k: v[ok] for k, v in rows.items()}
     idx = idx[ok]
+    lo = int(idx[0]) if len(idx) else 0  # the robot's clock only grows: the cloud rows needed are one span
+    cloud = read_rows(c, lo, int(idx[-1]) + 1 if len(idx) else lo, names=CloudRecord._fields)
     for name in CloudRecord._fields:
-        rows[name] = np.asarray(c[name][idx]) if len(idx) else np.zeros((0, *c[name].shape[1:]))
+        rows[name] = cloud[name][idx - lo]
     rows["E_obs"] = (rows["E1_in"] - rows["E1_out"] + rows["E1_diss"]
                      + rows["E2_in"] - rows["E2_out"] + rows["E2_diss"])
     return rows
 
 
+def _session(r: dict[str, np.ndarray], c: dict[str, np.ndarray]) -> np.ndarray | None:
+    """The cloud's clock [s], or None without a session (a cloud logs from its session's first cycle on)."""
+    if not len(c["t"]) or not len(r["t"]) or not np.isfinite(read_rows(c, 0, 1, names=("x_ref",))["x_ref"][0, 0]):
+        return None
+    return read_rows(c, 0, len(c["t"]), names=("t_clock",))["t_clock"]
+
+
+def merged_chunks(robot_dir: Path, cloud_dir: Path, *, step: int = 1):
+    """The merged rows of a real run (:func:`merged_rows`; every ``step``-th robot row), a chunk of
+    the robot's rows at a time; nothing without a session."""
+    r, c = load(robot_dir), load(cloud_dir)
+    clock = _session(r, c)
+    if clock is None:
+        return
+    for start in range(0, len(r["t"]), READ_CHUNK_ROWS):
+        yield merged_rows(r, c, clock, start=start, stop=start + READ_CHUNK_ROWS, step=step)
+
+
+def merged_sample(robot_dir: Path, cloud_dir: Path, max_rows: int) -> dict[str, np.ndarray] | None:
+    """Every n-th merged row, at most ``max_rows`` of them (a figure of a long run), read a chunk at a
+    time; None without a session."""
+    step = max(1, -(-len(load(robot_dir)["t"]) // max_rows))
+    parts = [p for p in merged_chunks(robot_dir, cloud_dir, step=step) if len(p["t"])]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else None
+
+
 def merged_figures(robot_dir: Path, cloud_dir: Path, *, evaluation_start_s: float,
                    surface_z: float | None) -> dict[str, Any]:
-    """The run's tracking and passivity figures (common/runtime/summary.py) from the two nodes' folders, merged
-    a chunk of rows at a time: a run of any length in bounded memory."""
-    r, c = load(robot_dir), load(cloud_dir)
+    """The run's tracking and passivity figures (common/runtime/summary.py) from the two nodes'
+    folders, merged a chunk of rows at a time: a run of any length in bounded memory."""
     # the evaluation window counts from the robot's first cycle, as lockstep counts from t = 0
     stats = TrackingStats(evaluation_start_s=evaluation_start_s, surface_z=surface_z)
     steps = 0
-    for start in range(0, len(r["t"]), READ_CHUNK_ROWS):
-        rows = merged_rows(r, c, start=start, stop=start + READ_CHUNK_ROWS)
-        if rows is None:
-            return {"merged": False, "reason": "no session: the cloud never received a state packet"}
+    for rows in merged_chunks(robot_dir, cloud_dir):
         stats.add(rows)
         steps += len(rows["t"])
     if not steps:

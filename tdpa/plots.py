@@ -14,7 +14,7 @@ import numpy as np  # noqa: E402
 
 from common.errors import ConfigError  # noqa: E402
 from common.runtime.runlog import load  # noqa: E402
-from tdpa.merge import merged_rows  # noqa: E402
+from tdpa.merge import merged_sample  # noqa: E402
 from tdpa.sweep import aggregate  # noqa: E402
 
 _COLORS = {"no-tdpa": "tab:gray", "baseline": "tab:red", "modified": "tab:blue"}
@@ -110,13 +110,12 @@ PLOT_ROWS = 200_000  # rows a figure draws at most
 
 def real_run_figure(out: Path, path: Path, *, scheme: str = "energy") -> Path:
     """A ``tdpa run``'s figure from OUT/robot's and OUT/cloud's logs, merged on the host clock as for
-    the run's figures (:func:`tdpa.merge.merged_rows`). Left: the tool's paths in the plane it moved in
+    the run's figures (:func:`tdpa.merge.merged_sample`). Left: the tool's paths in the plane it moved in
     most. Right, over the robot's time: the tracking error, alpha, beta, and the energies: the
     channel's E_obs with its passivity bound -(S1 + S2), and each port's balance W1, W2. The title
     comes from OUT/summary.json when there is one; ``scheme``: the TDPA scheme (the PCs' units)."""
-    robot = load(out / "robot")
     # a long run is drawn from every n-th row, at most PLOT_ROWS of them (the run's figures use every row)
-    rows = merged_rows(robot, load(out / "cloud"), step=max(1, -(-len(robot["t"]) // PLOT_ROWS)))
+    rows = merged_sample(out / "robot", out / "cloud", PLOT_ROWS)
     if rows is None:
         raise ConfigError(f"{out}: nothing to plot, the cloud never received a state packet")
     run = json.loads((out / "summary.json").read_text(encoding="utf-8")) if (out / "summary.json").is_file() else {}

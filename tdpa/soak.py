@@ -45,6 +45,7 @@ def _pid(folder: Path) -> int | None:
 def soak(duration: float, out: Path, *, sample_s: float = 10.0, netem: str = "delay 20ms 2ms loss 1%",
          base_port: int = 47400) -> dict[str, Any]:
     """Run and sample (module doc); returns the figures written to OUT/soak.json."""
+    from common.errors import EnvironmentFailure
     from common.runtime.runlog import rows_of
 
     out.mkdir(parents=True, exist_ok=True)
@@ -65,14 +66,19 @@ def soak(duration: float, out: Path, *, sample_s: float = 10.0, netem: str = "de
                 samples.append({"t_s": now, **{node: rss_mb(pid) for node, pid in pids.items()}})
                 next_sample += sample_s
             time.sleep(min(0.5, max(0.0, next_sample - (time.monotonic() - t0))))
-    summaries = {node: json.loads((out / "run" / node / "summary.json").read_text()) for node in NODES}
+    try:
+        summaries = {node: json.loads((out / "run" / node / "summary.json").read_text()) for node in NODES}
+    except (OSError, ValueError):
+        lines = (out / "run.out").read_text(errors="replace").strip().splitlines()
+        raise EnvironmentFailure(f"the soak's tdpa run left no summaries (exit code {proc.returncode}): "
+                                 f"{lines[-1] if lines else 'no output'} (all of it in {out / 'run.out'})") from None
     memory = {}
     for node in ("launcher", *NODES):
         series = [(s["t_s"], s[node]) for s in samples if s.get(node) is not None]
         later = [mb for t, mb in series if t >= FLAT_AFTER_S]
-        memory[node] = {"first_mb": series[0][1] if series else None, "max_mb": max(mb for _, mb in series) if series else None,
-                        "after_first_minute": {"min_mb": min(later), "max_mb": max(later), "growth_mb": max(later) - min(later)}
-                        if later else None}
+        flat = {"min_mb": min(later), "max_mb": max(later), "growth_mb": max(later) - min(later)} if later else None
+        memory[node] = {"first_mb": series[0][1] if series else None,
+                        "max_mb": max(mb for _, mb in series) if series else None, "after_first_minute": flat}
     robot, cloud = summaries["robot"], summaries["cloud"]
     rows = {"robot": rows_of(out / "run" / "robot"), "cloud": rows_of(out / "run" / "cloud")}
     checks = {
@@ -120,15 +126,16 @@ def report(result: dict[str, Any], out: Path) -> str:
              f"memory sampled every {result['sample_s']:g} s"]
     for node, m in result["memory"].items():
         later = m["after_first_minute"]
-        tail = (f"after the first minute {later['min_mb']:.1f}-{later['max_mb']:.1f} MB (growth {later['growth_mb']:.1f} MB)"
-                if later else "no sample after the first minute")
+        tail = (f"after the first minute {later['min_mb']:.1f}-{later['max_mb']:.1f} MB "
+                f"(growth {later['growth_mb']:.1f} MB)" if later else "no sample after the first minute")
         first = f"{m['first_mb']:.1f}" if m["first_mb"] is not None else "—"
         lines.append(f"  {node:8s} first {first} MB, {tail}")
     lines.append(f"  rows on disk: robot {result['rows']['robot']} (cycles {result['cycles']['robot']}), "
                  f"cloud {result['rows']['cloud']} (session cycles {result['cycles']['cloud']})")
     for node, loop in result["loop"].items():
-        lines.append(f"  {node} loop over {loop['cycles']} cycles: period error p99 {loop['period_error_us']['p99']:.0f} us, "
-                     f"compute p99 {loop['compute_us']['p99']:.0f} us, missed {loop['missed_deadlines']}")
+        lines.append(f"  {node} loop over {loop['cycles']} cycles: period error p99 "
+                     f"{loop['period_error_us']['p99']:.0f} us, compute p99 {loop['compute_us']['p99']:.0f} us, "
+                     f"missed {loop['missed_deadlines']}")
     lines += [f"  {'ok  ' if ok else 'FAIL'} {name}" for name, ok in result["checks"].items()]
     lines.append(f"-> {out / 'soak.json'}, {out / 'soak.png'}")
     return "\n".join(lines)

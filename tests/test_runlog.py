@@ -20,7 +20,8 @@ from tdpa.lockstep import simulate
 
 
 def _plant(k: int) -> PlantRecord:
-    return PlantRecord(np.array([k, -k], dtype=float), np.zeros(2), np.full(2, 0.5 * k), np.array([k, 1.0, 2.0]), float(k))
+    return PlantRecord(np.array([k, -k], dtype=float), np.zeros(2), np.full(2, 0.5 * k), np.array([k, 1.0, 2.0]),
+                       float(k))
 
 
 def _record(recorder: Recorder, rows: range) -> None:

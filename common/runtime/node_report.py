@@ -147,8 +147,9 @@ class LiveSummary:
 def begin_loop(out: Path, n_dof: int, ident: dict, sched: FixedRateScheduler, rt_priority: int | None,
                cpu: int | None, log: LogOptions) -> tuple[Recorder, LiveSummary, dict]:
     """Everything between a node's set-up and its first cycle: the start-up summary, the recorder that
-    streams the log to ``out/log/`` as ``log`` says, the real-time policy (:func:`common.runtime.realtime.enter_loop`), the 'ready' file a launcher waits for, the
-    first deadline. Returns the recorder, the live summary and the policy that took effect."""
+    streams the log to ``out/log/`` as ``log`` says, the real-time policy
+    (:func:`common.runtime.realtime.enter_loop`), the 'ready' file a launcher waits for, the first
+    deadline. Returns the recorder, the live summary and the policy that took effect."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "log.npz").unlink(missing_ok=True)  # a folder of an earlier version reused: never leave its log
     live = LiveSummary(out, ident)

@@ -1,9 +1,10 @@
 """The one recorder: lockstep and both nodes write their cycles' records into the run log by field name.
 
 With a folder, the recorder streams: it keeps a window of rows in memory (``WINDOW_CHUNKS`` chunks)
-and appends a chunk of ``chunk_rows`` rows to the folder's log (common/runtime/runlog.py) at a time, so its
-memory is the same for a run of any length, and every row reaches the disk. Without one it keeps every row in memory, for ``capacity``
-rows (a short lockstep run that a test or a benchmark reads back).
+and appends a chunk of ``chunk_rows`` rows to the folder's log (common/runtime/runlog.py) at a time,
+so its memory is the same for a run of any length, and every row reaches the disk. Without one it
+keeps every row in memory, for ``capacity`` rows (a short lockstep run that a test or a benchmark
+reads back).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from common.runtime.records import FIELDS
 
 LOG_DIR = "log"  # a run folder's log, one file per field
 FLUSH_EVERY_ROWS = 100  # rows per append: what a kill -9 may lose at most (0.1 s at 1 kHz)
-READ_CHUNK_ROWS = 1 << 18  # rows a reader takes at once (262 s at 1 kHz, 170 MB of a 7-joint log)
+READ_CHUNK_ROWS = 1 << 16  # rows a reader takes at once (65 s at 1 kHz, 44 MB of a 7-joint log)
 _MAGIC = b"\x93NUMPY\x01\x00"
 _HEADER = 128  # bytes of our .npy headers, fixed so that a row count can be rewritten in place
 
@@ -169,12 +169,29 @@ def rows_of(path: str | Path) -> int:
     return len(load(path)["t"])
 
 
+def read_rows(arrays: dict[str, np.ndarray], start: int, stop: int,
+              names: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    """Rows ``start:stop`` of the fields ``names`` (default all) as arrays of their own. From a
+    memory-mapped log they are read from its files, not through the mapping: the pages a long log's
+    reader touched would otherwise stay in its resident memory (3.4 GB after an hour's merge)."""
+    out = {}
+    for name in names or arrays:
+        a = arrays[name]
+        stop_ = min(stop, len(a))
+        if isinstance(a, np.memmap) and stop_ > start:
+            width = int(np.prod(a.shape[1:], dtype=int))
+            flat = np.fromfile(a.filename, dtype="<f8", count=(stop_ - start) * width,
+                               offset=a.offset + 8 * start * width)
+            out[name] = flat.reshape(stop_ - start, *a.shape[1:])
+        else:
+            out[name] = np.array(a[start:stop_])
+    return out
+
+
 def chunks(arrays: dict[str, np.ndarray], rows: int = READ_CHUNK_ROWS):
-    """The log's rows in order, ``rows`` at a time, each chunk a dict of arrays (read from disk when
-    the log is memory-mapped)."""
-    n = len(arrays["t"])
-    for start in range(0, n, rows):
-        yield {name: np.asarray(a[start:start + rows]) for name, a in arrays.items()}
+    """The log's rows in order, ``rows`` at a time, each chunk a dict of arrays (:func:`read_rows`)."""
+    for start in range(0, len(arrays["t"]), rows):
+        yield read_rows(arrays, start, start + rows)
 
 
 def to_dataframe(path: str | Path):  # -> pandas.DataFrame; pandas is optional
