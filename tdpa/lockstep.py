@@ -144,11 +144,13 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
             plant.apply(tau)  # a frozen robot's motors hold its last torque
         if recorder is None:
             continue
-        if plan is not None:
+        if plan is None:  # both stepped: their steps' records
+            r_rec, c_rec = rs.record, cs.record
+        else:  # every node's record, even of a process that did not step (what it holds), with the session's ports
             rp, cp = _session_ports(robot, cloud, robots, clouds)
-        # every node's record, even of a process that did not step (frozen or dead: what it holds)
-        recorder.row(k * ts, k * ts, PlantRecord(q, dq, tau, x_r, plant.contact_force()), robot.record(rp),
-                     cloud.record(cp), E_obs=rp.energy + cp.energy)
+            r_rec, c_rec = robot.record(rp), cloud.record(cp)
+        recorder.row(k * ts, k * ts, PlantRecord(q, dq, tau, x_r, plant.contact_force()), r_rec, c_rec,
+                     E_obs=rp.energy + cp.energy)
         recorder.due()
         if on_step is not None:
             on_step(k, robot, cloud)

@@ -28,9 +28,9 @@ ROWS = 1500  # far past the window of 80 rows that 10-row chunks give
 
 
 def _limit_file_size() -> None:
-    """In the child: files may not grow past 200 kB, and the kernel refuses the write as on a full disk."""
+    """In the child: files may not grow past 100 kB, and the kernel refuses the write as on a full disk."""
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-    resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+    resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
 
 
 def _robot(out: Path, key: Path, *args: str, **popen) -> subprocess.Popen:
@@ -43,8 +43,8 @@ def _robot(out: Path, key: Path, *args: str, **popen) -> subprocess.Popen:
 
 
 def _live(out: Path) -> dict:
-    """The first live summary that counts logged rows (rewritten every 5 s, in place: a read may catch
-    a rewrite half done, and is then made again)."""
+    """The first live summary that counts logged rows (rewritten 1 s after the start, then every 5 s, in
+    place: a read may catch a rewrite half done, and is then made again)."""
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
         try:
@@ -63,7 +63,7 @@ def runs(tmp_path_factory) -> dict:
     key = write_key(tmp / "test.key", generate_key())
     procs = {"an-hour": _robot(tmp / "an-hour", key, "--duration", "3600", "--log-chunk-rows", "10"),
              "no-duration": _robot(tmp / "no-duration", key, "--log-chunk-rows", "10"),
-             "full-disk": _robot(tmp / "full-disk", key, "--duration", "4", preexec_fn=_limit_file_size)}
+             "full-disk": _robot(tmp / "full-disk", key, "--duration", "2.5", preexec_fn=_limit_file_size)}
     seen = {}
     for name in ("an-hour", "no-duration"):
         out = tmp / name
@@ -95,10 +95,10 @@ def test_a_log_that_cannot_be_written_stops_but_the_robot_runs_on(runs: dict) ->
     run = runs["full-disk"]
     assert run["code"] == 0, run["stderr"]
     s = summary(run["out"])
-    assert s["ended"] == "duration" and s["cycles"] == 4000 and s["stable"]  # control went on to the end
+    assert s["ended"] == "duration" and s["cycles"] == 2500 and s["stable"]  # control went on to the end
     assert "writing the log failed" in s["log"]["stopped"]
     assert sum("writing the log failed" in line for line in run["stderr"].splitlines()) == 1  # said once
     rows = rows_of(run["out"])
-    assert 0 < rows == s["log"]["rows"] < 4000  # q_r.npy (56 bytes a row) hit the limit after about 3500
+    assert 0 < rows == s["log"]["rows"] < 2500  # q_r.npy (56 bytes a row) hit the limit after about 1780
     t = load(run["out"])["t"]
     assert t[0] == 0.0 and np.all(np.diff(t) > 0)  # the rows before the failure, whole and in order

@@ -116,11 +116,13 @@ def identity(node: str, scenario: Scenario, security: Security, session: int) ->
 
 
 SUMMARY_EVERY_NS = 5_000_000_000  # a running node rewrites its summary.json this often [ns]
+SUMMARY_FIRST_NS = 1_000_000_000  # ... first this long after its loop starts [ns]
 
 
 class LiveSummary:
     """A node's ``summary.json``: written at the start (it says the run has not ended: a kill -9
-    leaves it), rewritten every ``SUMMARY_EVERY_NS`` while the run goes on, so a long run can be
+    leaves it), rewritten a second after the loop starts and then every ``SUMMARY_EVERY_NS`` while the
+    run goes on, so a long run can be
     watched (``watch cat OUT/robot/summary.json``), and written at the end. Rewritten in place
     (common/runtime/status.py, :class:`~common.runtime.status.InPlaceFile`), from the loop's slack."""
 
@@ -131,6 +133,8 @@ class LiveSummary:
         self.file.write(summary_json({**ident, "ended": NO_CLEAN_EXIT, **self.started}))
 
     def due(self, now_ns: int) -> bool:
+        if not self.next_ns:  # the loop's first cycle: the first rewrite a second later
+            self.next_ns = now_ns + SUMMARY_FIRST_NS
         return now_ns >= self.next_ns
 
     def write(self, now_ns: int, summary: dict) -> None:
