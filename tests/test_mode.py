@@ -14,7 +14,6 @@ from common.control.mode import (
     Transition,
 )
 from common.errors import ConfigError, LocalError, RemoteError
-from common.state_machine import StateMachine
 
 T, A = Mode.TELEOP, Mode.AUTONOMOUS
 
@@ -232,20 +231,6 @@ def test_misuse_raises_local_error() -> None:
     with pytest.raises(LocalError, match="NEWER_AUTONOMOUS is not allowed"):
         fol.offer(A, 1, now=1)  # a fresh packet ends the loss: link_back first
     assert fol.outgoing() == (T, 0)
-
-
-@pytest.mark.parametrize("table, state, event", [
-    (REQUESTER_TRANSITIONS, RequesterState.IDLE, RequesterEvent.ACK),  # nothing pending
-    (FOLLOWER_TRANSITIONS, FollowerState.TELEOP, FollowerEvent.LINK_BACK),
-    (FOLLOWER_TRANSITIONS, FollowerState.AUTONOMOUS_LINK_LOST, FollowerEvent.NEWER_TELEOP),
-    (FOLLOWER_TRANSITIONS, FollowerState.AUTONOMOUS_DAMPED, FollowerEvent.LINK_LOST_SAFE),
-])
-def test_an_event_the_table_does_not_allow_raises(table, state, event) -> None:
-    m = StateMachine(table, state)
-    assert not m.allows(event)
-    with pytest.raises(LocalError, match=f"{event.name} is not allowed in state {state.name}"):
-        m.fire(event)
-    assert m.state is state
 
 
 def test_every_state_allows_a_new_session() -> None:

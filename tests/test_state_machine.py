@@ -1,10 +1,13 @@
-"""The nodes' state machines as transition tables: every allowed transition, and an illegal event raises."""
+"""The state machines as transition tables (the nodes', the mode protocol's): every allowed transition, and an
+illegal event raises."""
 
 from __future__ import annotations
 
 import pytest
 
 from cloud_node.core import TRANSITIONS as CLOUD, CloudEvent, CloudState
+from common.control.mode import (FOLLOWER_TRANSITIONS, REQUESTER_TRANSITIONS, FollowerEvent, FollowerState,
+                                 RequesterEvent, RequesterState)
 from common.errors import LocalError
 from common.state_machine import StateMachine
 from robot_node.core import TRANSITIONS as ROBOT, RobotEvent, RobotState
@@ -32,6 +35,10 @@ def test_the_cloud_waits_acts_and_idles() -> None:
     (ROBOT, RobotState.SAFE, RobotEvent.SILENCE),  # already safe
     (CLOUD, CloudState.WAITING, CloudEvent.SILENCE),
     (CLOUD, CloudState.IDLE, CloudEvent.SILENCE),
+    (REQUESTER_TRANSITIONS, RequesterState.IDLE, RequesterEvent.ACK),  # nothing pending
+    (FOLLOWER_TRANSITIONS, FollowerState.TELEOP, FollowerEvent.LINK_BACK),
+    (FOLLOWER_TRANSITIONS, FollowerState.AUTONOMOUS_LINK_LOST, FollowerEvent.NEWER_TELEOP),
+    (FOLLOWER_TRANSITIONS, FollowerState.AUTONOMOUS_DAMPED, FollowerEvent.LINK_LOST_SAFE),
 ])
 def test_an_event_the_table_does_not_allow_raises(table, state, event) -> None:
     m = StateMachine(table, state)
