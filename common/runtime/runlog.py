@@ -88,7 +88,7 @@ class ColumnWriter:
     def append(self, blocks: dict[str, list[np.ndarray]]) -> None:
         """Append the same rows to every field: ``blocks[name]`` is a list of C-contiguous segments of
         its rows (a window's rows may wrap around), in order."""
-        if self.failed:
+        if self.error is not None:
             return
         rows = sum(len(seg) for seg in blocks["t"])
         if (self.rows + rows) * self.row_bytes > self.max_bytes:
@@ -171,9 +171,10 @@ def rows_of(path: str | Path) -> int:
 
 def read_rows(arrays: dict[str, np.ndarray], start: int, stop: int,
               names: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
-    """Rows ``start:stop`` of the fields ``names`` (default all) as arrays of their own. From a
-    memory-mapped log they are read from its files, not through the mapping: the pages a long log's
-    reader touched would otherwise stay in its resident memory (3.4 GB after an hour's merge)."""
+    """Rows ``start:stop`` of the fields ``names`` (default all), not to be written to. From a
+    memory-mapped log they are read from its files into arrays of their own, not through the mapping:
+    the pages a long log's reader touched would otherwise stay in its resident memory (3.4 GB after an
+    hour's merge); from arrays in memory they are views."""
     out = {}
     for name in names or arrays:
         a = arrays[name]
@@ -184,7 +185,7 @@ def read_rows(arrays: dict[str, np.ndarray], start: int, stop: int,
                                offset=a.offset + 8 * start * width)
             out[name] = flat.reshape(stop_ - start, *a.shape[1:])
         else:
-            out[name] = np.array(a[start:stop_])
+            out[name] = a[start:stop_]
     return out
 
 

@@ -32,24 +32,15 @@ def _any(a: np.ndarray) -> bool:
 ON_SURFACE_M = 0.002  # a tool within 2 mm of the surface counts as on it (contact chatters at 1 kHz)
 
 
-def tracking_summary(arrays: dict[str, np.ndarray], *, evaluation_start_s: float = 0.0,
-                     surface_z: float | None = None) -> dict[str, Any]:
-    """Error, drift, PC and energy figures of the recorded rows of a log (see module doc).
-
-    surface_z [m]: the tool height at which it touches a surface (a table), if the task has one.
-    """
-    stats = TrackingStats(evaluation_start_s=evaluation_start_s, surface_z=surface_z)
-    stats.add(arrays)
-    return stats.result()
-
-
 _EXTREMES = ("max_drift_rad", "alpha_max", "beta_max", "energy_obs_max_J", "joint_speed_max_rad_s",
              "contact_force_max_N", "energy_obs_min_J", "passivity_margin_min_J")
 
 
 class TrackingStats:
-    """:func:`tracking_summary` over a log read in chunks of rows, in constant memory: ``add`` each
-    chunk in order, then ``result``. One chunk gives the figures of :func:`tracking_summary` to the bit."""
+    """Error, drift, PC and energy figures of a log's recorded rows (see module doc), read in chunks of
+    rows in constant memory: ``add`` each chunk in order, then ``result``. Over one chunk the figures
+    are those the single-pass summary of earlier versions gave, to the bit. surface_z [m]: the tool
+    height at which it touches a surface (a table), if the task has one."""
 
     def __init__(self, *, evaluation_start_s: float = 0.0, surface_z: float | None = None) -> None:
         self.evaluation_start_s = evaluation_start_s
