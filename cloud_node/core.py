@@ -34,7 +34,7 @@ import numpy as np
 
 from cloud_node.controllers import build_controller
 from cloud_node.drift import DriftCompensator
-from cloud_node.model import PinocchioModel
+from common.physics.pinocchio_model import PinocchioModel
 from common.wire.codec import MAX_DOF, CommandPacket, StatePacket, encode, max_payload
 from common.config.scenario import Scenario
 from common.wire.envelope import ROLE_CLOUD, Envelope, Security

@@ -133,7 +133,7 @@ class RobotCore:
         """One control cycle. q [rad], dq [rad/s], shape (n,); now_ns: this node's clock [ns].
 
         tau_bounds: (lo, hi) [N·m], shape (n,) each: the torques the actuators can apply this cycle
-        (:meth:`robot_node.plant.MujocoPlant.torque_bounds`). The energy scheme's observer then books
+        (:meth:`common.physics.mujoco_plant.MujocoPlant.torque_bounds`). The energy scheme's observer then books
         the command clipped to them, and its PC stays within them."""
         pkt = self.rx.take(inbox)
         if pkt is not None:
@@ -180,8 +180,13 @@ class RobotCore:
         self.side.new_session()
 
     def safe_mode_summary(self) -> dict:
-        """``safe_mode`` figures of a summary: entries, exits, the largest entry latency [cycles], events."""
-        entries = [e for e in self.events if e["event"] == "enter"]
-        return {"entered": len(entries), "exited": sum(e["event"] == "exit" for e in self.events),
-                "max_latency_cycles": max((e["latency_cycles"] for e in entries), default=0),
-                "in_safe_mode_at_end": self.state is RobotState.SAFE, "events": self.events}
+        """``safe_mode`` figures of a summary (:func:`safe_mode_figures`)."""
+        return safe_mode_figures(self.events, self.state is RobotState.SAFE)
+
+
+def safe_mode_figures(events: list[dict], in_safe_mode: bool) -> dict:
+    """``safe_mode`` figures of a summary: entries, exits, the largest entry latency [cycles], the events."""
+    entries = [e for e in events if e["event"] == "enter"]
+    return {"entered": len(entries), "exited": sum(e["event"] == "exit" for e in events),
+            "max_latency_cycles": max((e["latency_cycles"] for e in entries), default=0),
+            "in_safe_mode_at_end": in_safe_mode, "events": events}

@@ -7,6 +7,10 @@ loses at most the last 0.1 s and a run may last any time; the summary is rewritt
 robot's safety does not depend on the cloud: before a session and in safe mode it applies local
 joint damping; a joint speed above ``robot.max_joint_speed_rad_s`` ends control for
 the rest of the run (local damping, ``stable: false``).
+
+In a tele-operation scenario (``teleop.enabled``) the node is the slave station (robot_node/slave.py): the
+operator node takes the cloud's place, the log has the tele-operation schema, and the recording of each
+tele-operation is saved as ``out/recording.npz`` when the slave switches to autonomous mode, and at the end.
 """
 
 from __future__ import annotations
@@ -28,8 +32,12 @@ from common.runtime.recorder import LogOptions
 from common.runtime.scheduler import FixedRateScheduler
 from common.runtime.status import STATUS_NAME, StatusFile, share
 from common.wire.udp_endpoint import UdpEndpoint
+from common.control.mode import Transition
+from common.control.replay import RECORDING_FILE
+from common.runtime.records import FIELDS, TELEOP_FIELDS
 from robot_node.core import RobotCore
-from robot_node.plant import MujocoPlant
+from robot_node.slave import SlaveCore
+from common.physics.mujoco_plant import MujocoPlant
 
 
 def _status(status: StatusFile, core: RobotCore, x_r: np.ndarray, t_s: float, rtts: list[int], cycles: int) -> dict:
@@ -57,7 +65,9 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     """
     plant = MujocoPlant.from_scenario(scenario)
     session_id = new_session_id()
-    core = RobotCore.from_scenario(scenario, plant.damping, security, session_id)
+    teleop = scenario.teleop.enabled  # the slave station of a tele-operation (robot_node/slave.py)
+    core = (SlaveCore.from_scenario(scenario, security, session_id) if teleop
+            else RobotCore.from_scenario(scenario, plant.damping, security, session_id))
     ts_ns = int(round(scenario.scenario.ts_s * 1e9))
     steps = int(round(duration_s / scenario.scenario.ts_s)) if duration_s else None
     success = SuccessRate()  # over the session's cycles
@@ -71,7 +81,9 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     port = core.port
     ident = identity("robot", scenario, security, session_id)
     status = StatusFile(out / STATUS_NAME)
-    recorder, live, realtime = begin_loop(out, plant.n, ident, sched, rt_priority, cpu, log)
+    recorder, live, realtime = begin_loop(out, plant.n, ident, sched, rt_priority, cpu, log,
+                                          TELEOP_FIELDS if teleop else FIELDS)
+    tau_int = np.zeros(plant.n)  # the arm's interaction torque of the last step [N·m]
     log_warning = LogWarning("robot")
     told = False  # what differs from a misconfigured peer, said once on stderr
     t0 = None
@@ -80,8 +92,14 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     def summary(end_reason: str) -> dict:
         """The summary so far (every figure over the whole run)."""
         session = core.session_cycle
+        peer = "operator" if teleop else "cloud"
+        extra = {"topology": "teleop", "modes": [{"transition": sw.transition.value, "epoch": sw.epoch, "cycle": sw.t,
+                                                  "forced": sw.forced} for sw in core.follower.switches],
+                 "recording_rows": core.saved.rows,
+                 "slave_terminal_J": {**core.terminal_J, "peak_phase": core.terminal_peak_J}} if teleop else {}
         return {
             **ident,
+            **extra,
             "ended": end_reason,
             "cycles": k,
             "loop": sched.stats(),
@@ -89,8 +107,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             "packets": packets(endpoint, core.rx),
             "rtt_ms": rtt_ms(rtts),
             "session": {"established": session >= 0, "start_cycle": session if session >= 0 else None,
-                        "cloud_sessions": core.rx.session_changes,
-                        "cloud_session_at_end": f"{core.cloud_session:016x}" if core.cloud_session else None},
+                        f"{peer}_sessions": core.rx.session_changes,
+                        f"{peer}_session_at_end": f"{core.rx.peer_session:016x}" if core.rx.peer_session else None},
             "stable": not diverged,
             "diverged": diverged or None,
             "log": log_figures(recorder),
@@ -108,7 +126,10 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             inbox = endpoint.receive_all()
             plant.sense()
             q, dq = plant.q, plant.dq
-            step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_bounds=plant.torque_bounds())
+            if teleop:
+                step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_int=tau_int)
+            else:
+                step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_bounds=plant.torque_bounds())
             for data in step.outbox:
                 endpoint.send(data)
             speed = math.sqrt(dq.dot(dq))
@@ -117,6 +138,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             tau = -core.safe_damping * dq if diverged else step.tau
             x_r = plant.tool  # at q_r,k, before the step
             plant.apply(tau)
+            if teleop:
+                tau_int = plant.interaction_torque()
             recorder.row((now - t0) * 1e-9, now * 1e-9, PlantRecord(q, dq, tau, x_r, plant.contact_force()),
                          step.record)
             if core.session_cycle >= 0:
@@ -129,6 +152,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             recorder.due()  # in the slack before the next deadline
             log_warning.check(recorder)
             told = tell_mismatch("robot", core.rx, told)
+            if teleop and step.transition is Transition.T_TO_A and core.replayed is not None:
+                core.replayed.save(out / RECORDING_FILE)  # the tele-operation just ended, in the slack
             if status.due(now):  # once a second of the host clock, in the slack too
                 status.write(now, _status(status, core, x_r, (now - t0) * 1e-9, recent, k))
                 recent.clear()
@@ -139,6 +164,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         endpoint.close()
         status.close()
         recorder.close()
+    if teleop and core.saved.rows:
+        core.saved.save(out / RECORDING_FILE)
     final = summary(end_reason)
     live.close(final)
     return final

@@ -30,7 +30,7 @@ COMPONENTS = {
     "cloud controller": [("cartesian_impedance.py", "compute"), ("cartesian_pd.py", "compute")],
     "cloud core (rest)": [("cloud_node/core.py", "step")],
     "robot core": [("robot_node/core.py", "step")],
-    "MuJoCo plant": [("plant.py", "sense"), ("plant.py", "apply"), ("plant.py", "contact_force")],
+    "MuJoCo plant": [("mujoco_plant.py", "sense"), ("mujoco_plant.py", "apply"), ("mujoco_plant.py", "contact_force")],
     "channel (netem)": [("channel.py", "send"), ("channel.py", "receive")],
     "codec (within cores)": [("codec.py", "encode"), ("codec.py", "decode")],
 }

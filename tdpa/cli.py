@@ -134,7 +134,7 @@ def sim(scenario: str, variants: list[str | None], overrides: tuple[str, ...], s
 def presets() -> None:
     """List the bundled scenario presets."""
     for name in preset_names():
-        click.echo(f"{name:16s} {load_scenario(name).scenario.description}")
+        click.echo(f"{name:20s} {load_scenario(name).scenario.description}")
 
 
 @main.command("config-doc", epilog="""\b
@@ -228,12 +228,13 @@ def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[st
     """Run SCENARIO at every (RTT or preset) x scheme x variant x seed in lockstep, in parallel.
 
     Writes OUT/sweep.csv, OUT/sweep.json (one row per run) and OUT/mse_vs_rtt.png (cf. paper Fig. 7),
-    and prints a table of the mean in-plane MSE per RTT and variant.
+    and prints a table of the mean in-plane MSE per RTT and variant. A tele-operation scenario's sweep has
+    a row per run with its switches and errors (docs/SUMMARIES.md), and no MSE figure.
     """
     import os
 
     from tdpa.plots import mse_vs_rtt
-    from tdpa.report import sweep_table
+    from tdpa.report import sweep_table, teleop_sweep_table
     from tdpa.sweep import RunSpec, preset_rtt_ms, sweep as run_sweep, write_rows
 
     if not rtts and not presets:
@@ -250,15 +251,19 @@ def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[st
                          on_done=lambda row: bar.update(1))
     files = write_rows(out, rows, {"scenario": scenario, "rtt_ms": rtts, "presets": presets, "schemes": schemes,
                                    "variants": variants, "seeds": seeds, "overrides": list(overrides)})
-    files.append(mse_vs_rtt(rows, out / "mse_vs_rtt.png", title=f"{scenario}: in-plane MSE over RTT"))
-    click.echo(sweep_table(rows))
+    if rows and "requests" in rows[0]:  # tele-operation: a row per run, no MSE
+        click.echo(teleop_sweep_table(rows))
+    else:
+        files.append(mse_vs_rtt(rows, out / "mse_vs_rtt.png", title=f"{scenario}: in-plane MSE over RTT"))
+        click.echo(sweep_table(rows))
     click.echo("wrote " + ", ".join(str(f) for f in files))
 
 
 @main.command(epilog="""\b
 Examples:
   tdpa sim fr3-circle --variant baseline,modified --out runs/fig8
-  tdpa plot runs/fig8/baseline runs/fig8/modified --out fig8.png""")
+  tdpa plot runs/fig8/baseline runs/fig8/modified --out fig8.png
+  tdpa sim planar-teleop --out runs/teleop && tdpa plot runs/teleop""")
 @click.argument("run_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Image file (default RUN_DIR/fig8.png for one run, ./fig8.png for several).")
@@ -266,12 +271,19 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
     """Plot runs as the paper's Figure 8 does, one column per RUN_DIR.
 
     Rows: the real path x_r, the cloud's virtual path x_c and the reference in the table plane; the
-    height above the table; alpha; beta.
+    height above the table; alpha; beta. Tele-operation runs (as the second paper's Figs. 2-9; default
+    file teleop.png): the master's, the slave's and the replay's joints with the autonomous bands and
+    the mode requests; the torques and the contact force; both PCs' coefficients; the energies.
     """
-    from tdpa.plots import run_figure
+    from common.runtime.runlog import LOG_DIR
+    from tdpa.plots import run_figure, teleop_figure
 
-    out = out or (run_dirs[0] / "fig8.png" if len(run_dirs) == 1 else Path("fig8.png"))
-    click.echo(f"wrote {run_figure(list(run_dirs), out)}")
+    teleop = [(d / LOG_DIR / "q_m.npy").is_file() for d in run_dirs]  # each figure checks its folders itself
+    if any(teleop) and not all(teleop):
+        raise ConfigError("tdpa plot: tele-operation runs and cloud runs do not share a figure; plot them apart")
+    name = "teleop.png" if all(teleop) else "fig8.png"
+    out = out or (run_dirs[0] / name if len(run_dirs) == 1 else Path(name))
+    click.echo(f"wrote {(teleop_figure if all(teleop) else run_figure)(list(run_dirs), out)}")
 
 
 @main.command(epilog="""\b
@@ -385,12 +397,15 @@ def _node_options(f):
 
 def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | None, overrides: tuple[str, ...],
               out: Path, rt_priority: int | None, no_rt: bool, cpu: int | None, key_file: Path | None,
-              insecure: bool, encrypt: bool, log_every: int, log_max_gb: float, log_chunk_rows: int) -> dict:
+              insecure: bool, encrypt: bool, log_every: int, log_max_gb: float, log_chunk_rows: int,
+              **extra) -> dict:
     from common.runtime.shutdown import StopFlag
     from common.wire.udp_endpoint import parse_address
 
     if kind == "robot":
         from robot_node.runner import run_robot as run_node
+    elif kind == "operator":
+        from operator_node.runner import run_operator as run_node
     else:
         from cloud_node.runner import run_cloud as run_node
     sc = _node_scenario(scenario, overrides)
@@ -400,10 +415,10 @@ def _run_node(kind: str, scenario: str, bind: str, peer: str, duration: float | 
     return run_node(sc, bind=bind_addr, peer=peer_addr, security=security,
                     duration_s=duration, out=out, stop=stop, stop_reason=lambda: stop.reason,
                     rt_priority=None if no_rt else (rt_priority or _RT_PRIORITY[kind]), cpu=cpu,
-                    log=_log(log_every, log_max_gb, log_chunk_rows))
+                    log=_log(log_every, log_max_gb, log_chunk_rows), **extra)
 
 
-_RT_PRIORITY = {"robot": 60, "cloud": 55}  # the robot's loop first; the shim runs at 50
+_RT_PRIORITY = {"robot": 60, "cloud": 55, "operator": 55}  # the robot's loop first; the shim runs at 50
 
 
 @main.command(epilog=_NODE_EPILOG)
@@ -421,6 +436,51 @@ def cloud(out: Path, **kwargs) -> None:
     """Run the cloud node: the cloud core and its controller behind a UDP socket at 1 kHz."""
     s = _run_node("cloud", out=out, **kwargs)
     click.echo(f"cloud: {s['cycles']} cycles, ended by {s['ended']} -> {out / 'summary.json'}")
+
+
+_OPERATOR_EPILOG = """\b
+Examples (the slave is the robot node; a tele-operation preset on both):
+  tdpa robot planar-teleop --bind 127.0.0.1:47000 --peer 127.0.0.1:47001 --key-file tdpa.key --out runs/s
+  tdpa operator run planar-teleop --bind 127.0.0.1:47001 --peer 127.0.0.1:47000 --key-file tdpa.key \\
+      --control 127.0.0.1:47005 --out runs/o
+  tdpa operator switch --control 127.0.0.1:47005 autonomous"""
+
+
+@main.group(epilog=_OPERATOR_EPILOG)
+def operator() -> None:
+    """The tele-operation operator station: a master device and a simulated human (docs/SHARED_CONTROL.md)."""
+
+
+@operator.command("run", epilog=_OPERATOR_EPILOG)
+@_node_options
+@click.option("--control", default=None, metavar="HOST:PORT",
+              help="Listen here for mode requests (`tdpa operator switch`).")
+def operator_run(out: Path, control: str | None, **kwargs) -> None:
+    """Run the operator node: the master (MuJoCo), the human and the operator core behind a UDP socket at 1 kHz."""
+    from common.wire.udp_endpoint import parse_address
+
+    s = _run_node("operator", out=out, control=parse_address(control, "--control") if control else None, **kwargs)
+    modes = ", ".join(f"{m['mode']} (epoch {m['epoch']}, cycle {m['req_cycle']}, acked at {m['ack_cycle']})"
+                      for m in s["modes"]) or "none"
+    click.echo(f"operator: {s['cycles']} cycles, ended by {s['ended']}; mode requests: {modes} -> {out / 'summary.json'}")
+
+
+@operator.command("switch", epilog=_OPERATOR_EPILOG)
+@click.option("--control", required=True, metavar="HOST:PORT", help="The operator node's control socket.")
+@click.option("--timeout", type=click.FloatRange(min=0, min_open=True), default=2.0, show_default=True,
+              help="Seconds to wait for the operator's answer.")
+@click.argument("mode", type=click.Choice(["autonomous", "teleop"]))
+def operator_switch(control: str, timeout: float, mode: str) -> None:
+    """Ask a running operator node for MODE: the slave replays its recording (autonomous) or follows the
+    master again (teleop). The request rides in every operator packet until the slave acknowledges it."""
+    from common.wire.control import control_request
+
+    reply = control_request(control, mode.encode(), timeout_s=timeout, who="operator")
+    if not reply.get("ok"):
+        raise ConfigError(f"the operator refused: {reply.get('error')}")
+    click.echo(f"operator: {mode} requested at epoch {reply['epoch']}, t = {reply['t_s']:.3f} s "
+               f"(cycle {reply['cycle']}){'' if reply['new'] else ' (asked already)'}; the slave acknowledged "
+               f"{reply['acked_mode']} so far")
 
 
 @main.group(invoke_without_command=True, epilog="""\b
@@ -496,9 +556,8 @@ def netem(ctx: click.Context, robot_listen: str | None, to_cloud: str | None, cl
 def netem_set(control: str, up: str | None, down: str | None) -> None:
     """Change a running shim's impairment, as `tc qdisc change` does."""
     import json
-    import socket
 
-    from common.wire.udp_endpoint import parse_address
+    from common.wire.control import control_request
     from netem.spec import parse_spec
 
     request = {d: w for d, w in (("up", up), ("down", down)) if w is not None}
@@ -506,13 +565,7 @@ def netem_set(control: str, up: str | None, down: str | None) -> None:
         raise click.UsageError("give --up and/or --down")
     for w in request.values():
         parse_spec(w)  # a bad spec fails here, with the token named
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        sock.settimeout(2.0)
-        sock.sendto(json.dumps(request).encode(), parse_address(control, "--control"))
-        try:
-            reply = json.loads(sock.recv(65535))
-        except (TimeoutError, OSError):
-            raise EnvironmentFailure(f"no shim answered on {control} within 2 s") from None
+    reply = control_request(control, json.dumps(request).encode(), timeout_s=2.0, who="shim")
     if not reply.get("ok"):
         raise ConfigError(f"the shim refused: {reply.get('error')}")
     click.echo(f"netem: now up '{reply['specs'].get('up', '')}', down '{reply['specs'].get('down', '')}'")
@@ -586,9 +639,11 @@ def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: s
                      progress=None if quiet else sys.stdout, node_args=log_args)
     click.echo(run_report(out, summary))
     if summary["merged"]:
-        from tdpa.plots import real_run_figure
+        from tdpa.plots import real_run_figure, real_teleop_figure
 
-        click.echo(f"wrote {real_run_figure(out, out / 'run.png', scheme=sc.tdpa.scheme)}")
+        figure = (real_teleop_figure(out, out / "run.png") if sc.teleop.enabled
+                  else real_run_figure(out, out / "run.png", scheme=sc.tdpa.scheme))
+        click.echo(f"wrote {figure}")
     else:
         click.echo(f"no run.png: {summary['reason']}")
 

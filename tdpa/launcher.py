@@ -1,7 +1,8 @@
 """``tdpa run``: robot, cloud and (optionally) the netem shim as separate OS processes on loopback.
 
 Ports from ``base``: robot P, cloud P+1, shim P+2 (robot-facing) and P+3 (cloud-facing), and the
-shim's control socket P+4 (``tdpa netem set``). Without a shim the nodes talk directly. SIGINT or
+shim's control socket P+4 (``tdpa netem set``). A tele-operation scenario (``teleop.enabled``) runs the
+operator node in the cloud's place (port P+1), with its control socket at P+5 (``tdpa operator switch``). Without a shim the nodes talk directly. SIGINT or
 SIGTERM to the launcher is passed on as SIGTERM; every child finishes its log and summary. A child
 that dies without a clean exit (kill -9, a crash) keeps its last summary (written at the start and
 every 5 s), which the launcher marks with the signal, and its log to the last append (0.1 s). While they run, the launcher may print one status line
@@ -30,17 +31,18 @@ from common.errors import EnvironmentFailure
 from common.wire.keyfile import generate_key, write_key
 from common.runtime.node_report import NO_CLEAN_EXIT, RUNNING
 from common.runtime.summary import write_summary
-from tdpa.merge import merged_figures
+from tdpa.merge import merged_figures, merged_teleop_figures
 from tdpa.progress import watch
 
 HOST = "127.0.0.1"
 
 
 def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duration: float, out: Path,
-                  netem: str | None, security_args: list[str], node_args: Sequence[str] = ()) -> dict[str, list[str]]:
+                  netem: str | None, security_args: list[str], node_args: Sequence[str] = (),
+                  teleop: bool = False) -> dict[str, list[str]]:
     """The command line of each child process (``netem``: the shim's spec, None for no shim;
     ``security_args``: the nodes' --key-file / --encrypt / --insecure; ``node_args``: more options of
-    both nodes, e.g. --log-every)."""
+    both nodes, e.g. --log-every; ``teleop``: the operator node in the cloud's place)."""
     me = [sys.executable, "-m", "tdpa"]
     sets = [x for o in overrides for x in ("--set", o)] + security_args + list(node_args)
     robot_peer = base + 2 if netem else base + 1
@@ -54,6 +56,11 @@ def node_commands(scenario_arg: str, overrides: list[str], *, base: int, duratio
         "cloud": [*me, "cloud", scenario_arg, "--bind", f"{HOST}:{base + 1}", "--peer", f"{HOST}:{cloud_peer}",
                   "--duration", str(duration + 0.5), "--out", str(out / "cloud"), *sets],
     }
+    if teleop:  # the operator's duration counts from its session, as the cloud's does
+        cmds["operator"] = [*me, "operator", "run", scenario_arg, "--bind", f"{HOST}:{base + 1}", "--peer",
+                            f"{HOST}:{cloud_peer}", "--control", f"{HOST}:{base + 5}", "--duration",
+                            str(duration + 0.5), "--out", str(out / "operator"), *sets]
+        del cmds["cloud"]
     if netem:
         cmds["netem"] = [*me, "netem", "--robot-listen", f"{HOST}:{base + 2}", "--to-cloud", f"{HOST}:{base + 1}",
                          "--cloud-listen", f"{HOST}:{base + 3}", "--to-robot", f"{HOST}:{base}",
@@ -119,8 +126,11 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
             os.close(fd)
             temp_key = key_file = write_key(Path(name), key, overwrite=True)
         security_args = ["--key-file", str(key_file)] + (["--encrypt"] if encrypt else [])
+    teleop = scenario.teleop.enabled
+    peer = "operator" if teleop else "cloud"
     cmds = node_commands(scenario_arg, overrides, base=base, duration=duration, out=out,
-                         netem=None if use_tc else netem, security_args=security_args, node_args=node_args)
+                         netem=None if use_tc else netem, security_args=security_args, node_args=node_args,
+                         teleop=teleop)
     procs: dict[str, subprocess.Popen] = {}
     interrupted = []
 
@@ -136,7 +146,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
             run_commands(apply_commands("lo", netem, [base, base + 1], root=tc_root))
         # the shim and the cloud first, and the robot once they are bound (their 'ready' files), so
         # that no early packet meets a closed port
-        for name in ("netem", "cloud", "robot"):
+        for name in ("netem", peer, "robot"):
             if name not in cmds:
                 continue
             if name == "robot":
@@ -175,9 +185,12 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
     if any(not (out / name / "summary.json").is_file() for name in procs):
         errors = {n: (out / f"{n}.stderr").read_text(errors="replace")[-2000:] for n in procs}
         raise EnvironmentFailure(f"a node wrote no summary (exit codes {codes}); stderr tails: {errors}")
-    ref = scenario.reference
-    merged = merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
-                            surface_z=ref.center[2] if ref.kind == "circle" else None)
+    if teleop:
+        merged = merged_teleop_figures(out / "robot", out / "operator", scenario.scenario.ts_s)
+    else:
+        ref = scenario.reference
+        merged = merged_figures(out / "robot", out / "cloud", evaluation_start_s=scenario.scenario.evaluation_start_s,
+                                surface_z=ref.center[2] if ref.kind == "circle" else None)
     run = {
         "scenario": scenario.scenario.name, "variant": scenario.variant, "netem": netem,
         "delay_backend": backend if netem else None, "base_port": base,
@@ -188,7 +201,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
     write_summary(out / "summary.json", run)
     if run["merged"]:  # the robot's summary gets the tracking figures too, marked as merged
         robot_summary = json.loads((out / "robot" / "summary.json").read_text(encoding="utf-8"))
-        robot_summary["tracking"] = {"source": "robot and cloud logs merged on the host clock by tdpa run",
+        robot_summary["tracking"] = {"source": f"robot and {peer} logs merged on the host clock by tdpa run",
                                      **merged}
         write_summary(out / "robot" / "summary.json", robot_summary)
     return run

@@ -32,7 +32,7 @@ from netem.channel import VirtualChannel
 from netem.link import LinkModel
 from netem.spec import build_link
 from robot_node.core import RobotCore
-from robot_node.plant import MujocoPlant
+from common.physics.mujoco_plant import MujocoPlant
 from tdpa.faults import DEAD, RUNNING, FaultPlan
 
 
@@ -59,7 +59,12 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     ``log`` says, and ``summary.json`` is written there; without, the rows stay in memory. With faults, the summary's
     ``faults`` lists them with their steps and every node process with its session and events; the
     log's port energies are those of the session the robot process is in (:func:`_session_ports`).
+    A tele-operation scenario (``teleop.enabled``) runs its own loop (tdpa/teleop_lockstep.py).
     """
+    if scenario.teleop.enabled:
+        from tdpa.teleop_lockstep import simulate_teleop
+
+        return simulate_teleop(scenario, up=up, down=down, out_dir=out_dir, record=record, log=log, on_step=on_step)
     sc = scenario.scenario
     ts, seed = sc.ts_s, sc.seed
     plant = MujocoPlant.from_scenario(scenario)
@@ -182,7 +187,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         # each node's figures, in the schema of its own summary (docs/SUMMARIES.md)
         "robot": robot_figures(rp, robot.safe_mode_summary(), success, plant.limit_figures()),
         "cloud": cloud_figures(cp, cloud.link_summary()),
-        "packets": _packets(up_ch, down_ch, robots, clouds),
+        "packets": packets_of(up_ch, down_ch, clouds, robots),
         "config": {"tdpa": asdict(scenario.tdpa), "reference": asdict(scenario.reference),
                    "netem": asdict(scenario.netem)},
     }
@@ -215,11 +220,11 @@ def _process(core: RobotCore | CloudCore, events: dict[str, Any]) -> dict[str, A
     return {"session": f"{core.envelope.session:016x}", "cycles": core.cycle, **events}
 
 
-def _packets(up: VirtualChannel, down: VirtualChannel, robots: list[RobotCore],
-             clouds: list[CloudCore]) -> dict[str, Any]:
-    """The channels' counters and what the receivers dropped, summed over every process of a node."""
+def packets_of(up: VirtualChannel, down: VirtualChannel, up_receivers: list, down_receivers: list) -> dict[str, Any]:
+    """The channels' counters and what the receivers dropped (the cores, each with its ``rx``, that take
+    what each channel delivers), summed over every process of a node."""
     per = {}
-    for name, ch, cores in (("up", up, clouds), ("down", down, robots)):
+    for name, ch, cores in (("up", up, up_receivers), ("down", down, down_receivers)):
         dropped = [core.rx.counters.dropped() for core in cores]
         per[name] = {"sent": ch.counters.sent, "delivered": ch.counters.delivered, "lost": ch.counters.lost,
                      "duplicated": ch.counters.duplicated, "in_flight": ch.in_flight,

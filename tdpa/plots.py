@@ -1,4 +1,5 @@
-"""Figures in the style of the paper: MSE over RTT (Fig. 7) and a run's paths and PC activity (Fig. 8)."""
+"""Figures in the style of the paper: MSE over RTT (Fig. 7) and a run's paths and PC activity (Fig. 8);
+and of the second paper's tele-operation runs (its Figs. 2-9)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import matplotlib
 
 matplotlib.use("Agg")  # files only, no display needed
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 import numpy as np  # noqa: E402
 
 from common.errors import ConfigError  # noqa: E402
@@ -174,6 +176,120 @@ def real_run_figure(out: Path, path: Path, *, scheme: str = "energy") -> Path:
         passive = "passivity ok" if run.get("passivity_ok") else "passivity VIOLATED"
         fig.suptitle(f"{run['scenario']} [{run['variant']}] real run, netem: {run.get('netem') or 'none'}: "
                      f"{mse}, {passive}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _rms(value: float | None) -> str:
+    """A summary's RMS [rad] for a title; n/a where the run had no such phase."""
+    return "n/a" if value is None else f"{value:.4f} rad"
+
+
+def teleop_figure(run_dirs: list[Path], path: Path) -> Path:
+    """Tele-operation runs (cf. the second paper's Figs. 2-9), a column per ``tdpa sim`` folder of a
+    tele-operation preset, over t [s]: the joints [rad] of the master q_m, the slave q_r and, while the
+    slave is autonomous, its replay's target q_ref; the torques [N·m] of the human tau_h, the master's
+    port tau_m and the slave tau_r (per joint up to two joints, else their norms) with the contact force
+    [N] on a second axis when there is one; both PCs' coefficients alpha_m, alpha_s in [0, 1]; and the
+    energies [J]: the channel's E_obs, the ports' balances Wm, Ws and the human's input E_h. Every row
+    shades the autonomous spans (mode_s = 1) and marks each mode request. A long run is drawn from
+    every n-th row, at most PLOT_ROWS of them."""
+    runs = []
+    for d in run_dirs:
+        if not (d / "summary.json").is_file():
+            raise ConfigError(f"{d}: not a run folder (needs the log and summary.json of `tdpa sim`)")
+        log = load(d)
+        if "q_m" not in log:
+            raise ConfigError(f"{d}: not a tele-operation run (its log has no q_m); plot it with run_figure")
+        step = max(1, -(-len(log["t"]) // PLOT_ROWS))
+        runs.append(({k: np.asarray(v[::step]) for k, v in log.items()}, _sim_summary(d / "summary.json")))
+    return _teleop_columns(runs, path)
+
+
+def real_teleop_figure(out: Path, path: Path) -> Path:
+    """:func:`teleop_figure` of a ``tdpa run`` of a tele-operation preset, from OUT/robot's and OUT/operator's
+    logs merged on the host clock (:func:`tdpa.merge.merged_sample`) and OUT/summary.json's figures."""
+    rows = merged_sample(out / "robot", out / "operator", PLOT_ROWS)
+    if rows is None:
+        raise ConfigError(f"{out}: nothing to plot, the operator never received a slave packet")
+    run = json.loads((out / "summary.json").read_text(encoding="utf-8")) if (out / "summary.json").is_file() else {}
+    return _teleop_columns([(rows, {"variant": "", "scenario": "", **run})], path)
+
+
+def _teleop_columns(runs: list[tuple[dict[str, np.ndarray], dict[str, Any]]], path: Path) -> Path:
+    """The figure of :func:`teleop_figure`, a column per (log rows, summary)."""
+    fig, axes = plt.subplots(4, len(runs), figsize=(6.5 * len(runs), 12), sharex="col", squeeze=False)
+    for col, (log, s) in enumerate(runs):
+        t = log["t"]
+        n = log["q_m"].shape[1]
+        auto = log["mode_s"] == 1
+        # the autonomous spans, from the first row of each to its last
+        edges = np.diff(np.r_[0, auto.astype(int), 0])
+        spans = list(zip(t[np.flatnonzero(edges == 1)], t[np.flatnonzero(edges == -1) - 1]))
+        requests = [m["t_req"] for m in s.get("modes", []) if m["t_req"] is not None]
+        ax = axes[0, col]
+        for i in range(n):
+            color = f"C{i}"
+            ax.plot(t, log["q_m"][:, i], color=color, lw=0.9, label=f"joint {i + 1}")
+            ax.plot(t, log["q_r"][:, i], color=color, ls="--", lw=0.9)
+            ax.plot(t, np.where(auto, log["q_ref"][:, i], np.nan), "k:", lw=1.2)
+        styles = [plt.Line2D([], [], color="gray", lw=0.9, label="master q_m"),
+                  plt.Line2D([], [], color="gray", ls="--", lw=0.9, label="slave q_r"),
+                  plt.Line2D([], [], color="k", ls=":", lw=1.2, label="replay q_ref")]
+        styles += [Patch(color="0.88", label="autonomous (mode_s = 1)")] if spans else []
+        styles += [plt.Line2D([], [], color="gray", ls="-.", lw=0.8, label="mode request")] if requests else []
+        ax.legend(handles=ax.get_legend_handles_labels()[0] + styles, fontsize=7, ncol=2, loc="best")
+        ax.set_ylabel("joints [rad]")
+        passive = "passivity ok" if s.get("passivity_ok") else "passivity VIOLATED"
+        ax.set_title(f"{s['scenario']} [{s['variant']}]:\nteleop rms {_rms(s.get('teleop_rms_rad'))}, "
+                     f"autonomous rms {_rms(s.get('autonomous_rms_rad'))}, {passive}", fontsize=9)
+        ax = axes[1, col]
+        signals = (("tau_h", "human τ_h", "tab:green"), ("tau_m", "master port τ_m", "tab:red"),
+                   ("tau_r", "slave τ_r", "tab:blue"))
+        joints = ("-", "--")  # up to two joints: the signal's color, the joint's line style
+        for name, label, color in signals:
+            if n <= len(joints):
+                for i in range(n):
+                    ax.plot(t, log[name][:, i], color=color, ls=joints[i], lw=0.7, label=None if i else label)
+            else:
+                ax.plot(t, np.linalg.norm(log[name], axis=1), color=color, lw=0.7, label=f"|{label}|")
+        ax.set_ylabel("torque [N·m]")
+        handles = ax.get_legend_handles_labels()[0]
+        if n == len(joints):
+            handles += [plt.Line2D([], [], color="gray", ls=ls, lw=0.7, label=f"joint {i + 1}")
+                        for i, ls in enumerate(joints)]
+        top = ax  # the legend goes on the axis drawn last, above every line
+        if np.nanmax(log["f_contact"], initial=0.0) > 0.0:
+            top = ax.twinx()
+            handles += top.plot(t, log["f_contact"], color="saddlebrown", lw=0.7, label="contact force [N]")
+            top.set_ylabel("contact force [N]", color="saddlebrown")
+        top.legend(handles=handles, fontsize=7, ncol=3, loc="upper left")
+        ax = axes[2, col]
+        for name, label, color in (("alpha_m", "α_m: the master's PC", "tab:red"),
+                                   ("alpha_s", "α_s: the slave's PC", "tab:blue")):
+            acted = log[name] > 0  # dots, as a PC may act every other cycle
+            ax.plot(t[acted], log[name][acted], ".", color=color, ms=1.5,
+                    label=f"{label}, acting in {acted.mean():.1%} of the cycles")
+        ax.set_ylim(-0.05, 1.05)
+        ax.set_ylabel("PC coefficient (1 − wave scale)")
+        ax.legend(fontsize=7, markerscale=5, loc="best")
+        ax = axes[3, col]
+        if np.isfinite(log["E_obs"]).any():
+            ax.plot(t, log["E_obs"], color="k", lw=0.9, label="E_obs (channel)")
+        ax.plot(t, log["Wm"], color="tab:red", lw=0.7, label="Wm (master port)")
+        ax.plot(t, log["Ws"], color="tab:blue", lw=0.7, label="Ws (slave port)")
+        ax.plot(t, log["E_h"], color="tab:green", lw=0.7, label="E_h (human, into the master)")
+        ax.set_ylabel("energy [J]")
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7, ncol=2, loc="upper left")
+        for ax in axes[:, col]:
+            for a, b in spans:
+                ax.axvspan(a, b, color="0.88", zorder=0)
+            for tr in requests:
+                ax.axvline(tr, color="gray", ls="-.", lw=0.8)
+            ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -14,11 +14,30 @@ def one_line(s: dict[str, Any]) -> str:
     """One line for one run."""
     state = "stable" if s["stable"] else f"UNSTABLE ({s['diverged']}) at {s['sim_time_s']:.3f} s"
     passive = "passivity ok" if s["passivity_ok"] else "passivity VIOLATED"
+    if s.get("topology") == "teleop":
+        return f"{s['scenario']} [{s['variant']}] seed {s['seed']}: {state}, {passive}; " + teleop_line(s)
     return (f"{s['scenario']} [{s['variant']}] seed {s['seed']}: {state}, {passive}; "
             f"final error {s['final_error_m'] * 1e3:.2f} mm, rms {s['rms_error_m'] * 1e3:.1f} mm, "
             f"drift {s['final_drift_rad']:.4f} rad (max {s['max_drift_rad']:.4f}); "
             f"alpha_max {s['alpha_max']:.3g}, beta_max {s['beta_max']:.3g}; "
             f"{s['sim_time_s']:.1f} s simulated in {s['wall_s']:.2f} s ({s['realtime_factor']:.0f}x real time)")
+
+
+def _rad(v: float | None) -> str:
+    return "-" if v is None else f"{v:.4f}"
+
+
+def teleop_line(s: dict[str, Any]) -> str:
+    """A tele-operation run's figures (tdpa/teleop_report.py) in one line."""
+    switches = ", ".join(f"{m['mode']} asked {m['t_req']:.2f} s, acked "
+                         + ("-" if m["t_ack"] is None else f"{m['t_ack']:.2f} s")
+                         for m in s["modes"] if m["t_req"] is not None)
+    drift = [d for d in s.get("drift_after_rad", []) if d is not None]
+    return (f"switches: {switches or 'none'}; rms teleop {_rad(s.get('teleop_rms_rad'))} rad, autonomous "
+            f"{_rad(s.get('autonomous_rms_rad'))} rad, master follow {_rad(s.get('master_follow_rms_rad'))} rad; "
+            f"switch error max {_rad(s.get('switch_error_max_rad'))} rad; drift after "
+            f"{', '.join(f'{d:.4f}' for d in drift) or '-'} rad; {s['sim_time_s']:.1f} s simulated in "
+            f"{s['wall_s']:.2f} s ({s['realtime_factor']:.0f}x real time)")
 
 
 def faults_line(s: dict[str, Any]) -> str:
@@ -87,21 +106,44 @@ def sweep_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in [head, *body])
 
 
+def teleop_sweep_table(rows: list[dict[str, Any]]) -> str:
+    """A row per tele-operation run: stable and passive, the switches asked, made and acknowledged, and the
+    errors [rad]; then the autonomous RMS's spread over the networks (the loop is local: it should not move)."""
+    head = ["network", "seed", "stable", "passive", "switches", "teleop rms", "auto rms", "follow rms",
+            "switch err", "drift after"]
+    body = [[r["network"], str(r["seed"]), "yes" if r["stable"] else "NO", "yes" if r["passivity_ok"] else "NO",
+             f"{r['requests']}/{r['slave_switches']}/{r['acks']}", _rad(r["teleop_rms_rad"]),
+             f"{r['autonomous_rms_rad']:.2e}" if r["autonomous_rms_rad"] is not None else "-",
+             _rad(r["master_follow_rms_rad"]), _rad(r["switch_error_max_rad"]), _rad(r["drift_after_rad"])]
+            for r in rows]
+    widths = [max(len(r[i]) for r in [head, *body]) for i in range(len(head))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in [head, *body]]
+    auto = [r["autonomous_rms_rad"] for r in rows if r["autonomous_rms_rad"]]
+    if auto:
+        lines.append(f"autonomous rms max/min over the runs: {max(auto) / min(auto):.3f} "
+                     "(switches: asked/made by the slave/acknowledged)")
+    return "\n".join(lines)
+
+
 def run_report(out, run: dict[str, Any]) -> str:
     """The report of a ``tdpa run``: the run's merged figures and each node's loop and link."""
     import json
 
-    nodes = {n: json.loads((out / n / "summary.json").read_text()) for n in ("robot", "cloud", "netem")
+    nodes = {n: json.loads((out / n / "summary.json").read_text()) for n in ("robot", "cloud", "operator", "netem")
              if (out / n / "summary.json").is_file()}
     lines = [f"{run['scenario']} [{run['variant']}] real run, {run['duration_s']:g} s, netem: {run['netem'] or 'none'}"
              + (f", interrupted by {run['interrupted']}" if run["interrupted"] else "")]
-    if run.get("merged"):
+    if run.get("merged") and "modes" in run:  # tele-operation
+        lines.append(f"  tele-operation: passivity {'ok' if run['passivity_ok'] else 'VIOLATED'}; " + teleop_line(
+            {**run, "sim_time_s": run["duration_s"], "wall_s": run["duration_s"], "realtime_factor": 1.0}
+        ).rsplit(";", 1)[0])
+    elif run.get("merged"):
         lines.append(f"  tracking: final error {run['final_error_m'] * 1e3:.2f} mm, rms {run['rms_error_m'] * 1e3:.1f} mm, "
                      f"mse {run['mse_m2']:.3g} m2 (window t >= {run['evaluation_start_s']:g} s); "
                      f"passivity {'ok' if run['passivity_ok'] else 'VIOLATED'} (min margin {run['passivity_margin_min_J']:.3g} J)")
     else:
         lines.append(f"  tracking: not available ({run.get('reason')})")
-    for name in ("robot", "cloud"):
+    for name in ("robot", "cloud", "operator"):
         s = nodes.get(name)
         if not s:
             continue

@@ -26,6 +26,12 @@ COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m
            "sim_time_s", "realtime_factor", "contact_force_mean_N", "contact_fraction", "on_surface_fraction",
            "pc_robot_active_frac", "pc_cloud_active_frac", "torque_saturated_steps",
            "torque_rate_limited_steps", "velocity_limited_steps", "shortage_J", "energy_obs_min_J"]
+# a tele-operation run's row (tdpa/teleop_report.py): its switches, errors and PC activity per mode
+TELEOP_COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "stable", "passivity_ok", "diverged",
+                  "requests", "slave_switches", "acks", "teleop_rms_rad", "teleop_tracking_rms_rad",
+                  "autonomous_rms_rad", "master_follow_rms_rad", "switch_error_max_rad", "drift_after_rad",
+                  "pc_master_teleop", "pc_master_autonomous", "pc_slave_teleop", "pc_slave_autonomous",
+                  "E_obs_min_J", "sim_time_s", "realtime_factor"]
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,13 @@ def preset_overrides(scenario: str, preset: str, base: tuple[str, ...] = ()) -> 
     """``--set`` overrides that put ``preset`` on both links, with the scenario's uplink loss; the links'
     fields go back to their defaults first, as a link takes a spec or fields, not both."""
     netem = load_scenario(scenario, overrides=list(base)).netem
-    spec = f"preset {preset}" + (f" loss {netem.up.loss_pct:g}%" if netem.up.loss_pct else "")
+    loss = netem.up.loss_pct
+    if netem.up.spec:  # a spec's random loss, e.g. a preset's "loss 3%"
+        from netem.spec import parse_spec
+
+        parsed = parse_spec(netem.up.spec)
+        loss = parsed.loss_args[0] if parsed.loss_model == "random" and parsed.loss_args else 0.0
+    spec = f"preset {preset}" + (f" loss {loss:g}%" if loss else "")
     default = LinkSection()
     resets = [f"netem.{d}.{k}={json.dumps(getattr(default, k))}" for d in ("up", "down")
               for k in getattr(netem, d).given_fields()]  # json's forms of these defaults are TOML too
@@ -93,11 +105,25 @@ def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
     sc = load_scenario(spec.scenario, variant=spec.variant, overrides=[*base, *network], seed=spec.seed)
     out = runs_dir / spec.name if runs_dir is not None else None
     s = simulate(sc, out_dir=out).summary
+    if s.get("topology") == "teleop":
+        return _teleop_row(s, spec, sc)
     steps = max(s["steps"], 1)
     row = {k: figure(s, k) for k in COLUMNS}
     row.update(network=spec.network, rtt_ms=spec.rtt_ms, variant=sc.variant, scheme=sc.tdpa.scheme, seed=spec.seed,
                pc_robot_active_frac=s["robot"]["pc_active_steps"] / steps,
                pc_cloud_active_frac=s["cloud"]["pc_active_steps"] / steps)
+    return row
+
+
+def _teleop_row(s: dict[str, Any], spec: RunSpec, sc) -> dict[str, Any]:
+    modes, pc = s["modes"], s["pc_active_steps"]
+    row = {k: s.get(k) for k in TELEOP_COLUMNS}
+    row.update(network=spec.network, rtt_ms=spec.rtt_ms, variant=s["variant"], scheme=sc.tdpa.scheme, seed=spec.seed,
+               requests=sum(m["t_req"] is not None for m in modes), slave_switches=sum(m["t_slave"] is not None
+                                                                                     for m in modes),
+               acks=sum(m["t_ack"] is not None for m in modes),
+               drift_after_rad=max(s["drift_after_rad"], default=None),
+               **{f"pc_{who}_{mode}": pc[who][mode] for who in ("master", "slave") for mode in ("teleop", "autonomous")})
     return row
 
 
@@ -123,10 +149,11 @@ def sweep(specs: list[RunSpec], *, jobs: int, runs_dir: Path | None = None,
 
 
 def write_rows(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> list[Path]:
-    """``sweep.csv`` and ``sweep.json`` (the latter with the sweep's parameters)."""
+    """``sweep.csv`` and ``sweep.json`` (the latter with the sweep's parameters); a tele-operation sweep's
+    columns are :data:`TELEOP_COLUMNS`."""
     out.mkdir(parents=True, exist_ok=True)
     with (out / "sweep.csv").open("w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w = csv.DictWriter(f, fieldnames=TELEOP_COLUMNS if rows and "requests" in rows[0] else COLUMNS)
         w.writeheader()
         w.writerows(rows)
     write_summary(out / "sweep.json", {**meta, "rows": rows})

@@ -89,4 +89,5 @@ def test_bad_variant_is_a_usage_error(runner) -> None:
 def test_presets_lists_the_bundled_scenarios(runner) -> None:
     res = runner.invoke(main, ["presets"])
     names = [line.split()[0] for line in res.output.splitlines()]
-    assert res.exit_code == 0 and names == ["fr3-circle", "planar-fig5", "planar-sharp"]
+    assert res.exit_code == 0 and names == ["fr3-circle", "fr3-teleop", "planar-fig5", "planar-sharp", "planar-teleop",
+                                           "planar-teleop-sharp", "planar-teleop-wall"]

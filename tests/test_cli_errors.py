@@ -48,6 +48,9 @@ def _valid(tmp: Path, key: Path, run: Path) -> dict[tuple[str, ...], dict[str, s
         ("netem",): {"robot_listen": "127.0.0.1:1", "to_cloud": "127.0.0.1:2", "cloud_listen": "127.0.0.1:3",
                      "to_robot": "127.0.0.1:4", "out": str(tmp / "netem"), "no_rt": True},
         ("netem", "set"): {"control": "127.0.0.1:9", "up": "delay 1ms"},
+        ("operator",): {},
+        ("operator", "run"): {**node, "scenario": "planar-teleop", "control": "127.0.0.1:3"},
+        ("operator", "switch"): {"control": "127.0.0.1:9", "mode": "autonomous"},
         ("keygen",): {"file": str(tmp / "new.key")},
         ("run",): {"scenario": "planar-fig5", "duration": "1", "out": str(tmp / "run"), "quiet": True},
         ("tc",): {},
@@ -136,6 +139,7 @@ def nothing_starts(monkeypatch) -> None:
     """Whatever would run a simulation, a node, the shim, a benchmark or tc fails the test instead."""
     import cloud_node.runner
     import netem.proxy
+    import operator_node.runner
     import netem.tc
     import robot_node.runner
     import tdpa.bench
@@ -148,6 +152,7 @@ def nothing_starts(monkeypatch) -> None:
 
     for module, name in [(tdpa.lockstep, "simulate"), (tdpa.sweep, "sweep"), (tdpa.launcher, "launch"),
                          (robot_node.runner, "run_robot"), (cloud_node.runner, "run_cloud"),
+                         (operator_node.runner, "run_operator"),
                          (netem.proxy, "UdpShim"), (netem.tc, "run_commands"),
                          *((tdpa.bench, f"{b}_bench") for b in ("auth", "fuzz", "lockstep", "netem", "realtime"))]:
         monkeypatch.setattr(module, name, started)

@@ -98,7 +98,7 @@ def test_model_found_beside_the_config_file(tmp_path) -> None:
     f.write_text("[robot]\nmodel = 'arm.xml'\n")
     assert load_scenario(str(f)).model_path() == (tmp_path / "arm.xml").resolve()
     f.write_text("[robot]\nmodel = 'nope.xml'\n")
-    with pytest.raises(ConfigError, match="bundled models: fr3.xml, fr3_scene.xml, planar2dof.xml"):
+    with pytest.raises(ConfigError, match="bundled models: fr3.xml, fr3_master.xml, fr3_scene.xml, planar2dof.xml, planar2dof_master.xml"):
         load_scenario(str(f)).model_path()
 
 

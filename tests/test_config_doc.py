@@ -38,11 +38,15 @@ def test_every_key_of_every_table_is_documented() -> None:
     from cloud_node.controllers.cartesian_pd import CartesianPDConfig
     from common.channel.energy import EnergyConfig
     from common.channel.wave import WaveConfig
+    from common.config.human import HumanConfig, ScriptSegment
+    from common.config.teleop import ModeSwitchSection, TeleopSection, TrackerSection
+    from common.control.computed_torque import ComputedTorqueConfig
 
     found = {t.cls for t in tables()}
     assert found == {Scenario, ScenarioSection, RobotSection, ControllerSection,
                      CartesianImpedanceConfig, CartesianPDConfig, ReferenceSection, TdpaSection,
-                     EnergyConfig, WaveConfig, LinkSection, FaultSection}
+                     EnergyConfig, WaveConfig, LinkSection, FaultSection, TeleopSection, ModeSwitchSection,
+                     TrackerSection, ComputedTorqueConfig, HumanConfig, ScriptSegment}
     for table in tables():
         for f in table.keys:
             for item in ("unit", "valid", "meaning"):
@@ -52,7 +56,9 @@ def test_every_key_of_every_table_is_documented() -> None:
                         '## `[controller]` with `name = "cartesian_impedance"`',
                         '## `[controller]` with `name = "cartesian_pd"`', "## `[reference]`", "## `[tdpa]`",
                         "## `[tdpa.energy]`", "## `[tdpa.wave]`", "## `[netem.up]` / `[netem.down]`",
-                        "## `[[faults]]`"]
+                        "## `[[faults]]`", "## `[teleop]`", "## `[[teleop.switch]]`", "## `[teleop.tracker]`",
+                        '## `[teleop.tracker]` with `name = "computed_torque"`', "## `[teleop.human]`",
+                        "## `[[teleop.human.script]]`"]
 
 
 def test_choices_come_from_their_constants() -> None:

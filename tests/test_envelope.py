@@ -115,3 +115,69 @@ def test_key_files(tmp_path) -> None:
     with pytest.raises(ConfigError, match="exclude"):
         security_from_options(None, insecure=True, encrypt=True)
     assert security_from_options(None, insecure=True, encrypt=False).mode == "insecure"
+
+
+# --- the tele-operation topology: Role.OPERATOR and Envelope(peer_role=...) ---
+
+from common.errors import LocalError  # noqa: E402
+from common.wire.codec import OperatorPacket, SlavePacket  # noqa: E402
+from common.wire.envelope import ROLE_NAMES, ROLE_OPERATOR, Role  # noqa: E402
+
+OP_PAYLOAD = encode(OperatorPacket(3, 123, -1, -1, 0.25, 1, 2, np.arange(7.0), np.ones(7)))
+SLAVE_PAYLOAD = encode(SlavePacket(4, 456, 3, 123, 0.5, 1, 2, 2, -np.arange(7.0), np.zeros(7)))
+
+
+def test_the_operator_role_is_3_and_named() -> None:
+    assert Role.OPERATOR == ROLE_OPERATOR == 3
+    assert ROLE_NAMES[ROLE_OPERATOR] == "operator"
+    assert {int(r) for r in Role} == {1, 2, 3}  # all fit the flags' bits 0-1
+
+
+def _teleop_pair(sec: Security) -> tuple[Envelope, Envelope]:
+    """(the slave robot's envelope, the operator's): the robot talks to an operator."""
+    return (Envelope(ROLE_ROBOT, sec, 0xAA, max_payload=max_payload(7), config=CONFIG, peer_role=ROLE_OPERATOR),
+            Envelope(ROLE_OPERATOR, sec, 0xCC, max_payload=max_payload(7), config=CONFIG))
+
+
+@pytest.mark.parametrize("sec", MODES, ids=lambda s: s.mode)
+def test_a_robot_with_an_operator_peer_opens_the_operators_frames(sec: Security) -> None:
+    robot, operator = _teleop_pair(sec)
+    assert robot.peer_role == ROLE_OPERATOR and operator.peer_role == ROLE_ROBOT  # an operator's default peer
+    data = operator.seal(OP_PAYLOAD, seq=3, peer=0xAA)
+    assert data[1] & 0x03 == ROLE_OPERATOR
+    assert robot.open(data) == Frame(0xCC, 0xAA, 3, OP_PAYLOAD, CONFIG)
+    back = robot.seal(SLAVE_PAYLOAD, seq=4, peer=0xCC)
+    assert operator.open(back) == Frame(0xAA, 0xCC, 4, SLAVE_PAYLOAD, CONFIG)
+
+
+@pytest.mark.parametrize("sec", MODES, ids=lambda s: s.mode)
+def test_a_robot_with_an_operator_peer_refuses_a_cloud_as_wrong_role(sec: Security) -> None:
+    robot, operator = _teleop_pair(sec)
+    cloud = Envelope(ROLE_CLOUD, sec, 0xBB, max_payload=max_payload(7), config=CONFIG)
+    assert robot.open(cloud.seal(PAYLOAD, seq=1, peer=0xAA)) == "wrong_role"
+    assert robot.open(robot.seal(SLAVE_PAYLOAD, seq=1, peer=0xCC)) == "wrong_role"  # reflected back to it
+    # and the other way: a cloud topology's robot refuses the operator, the operator refuses the cloud
+    plain_robot = Envelope(ROLE_ROBOT, sec, 0xAD, max_payload=max_payload(7), config=CONFIG)
+    assert plain_robot.peer_role == ROLE_CLOUD
+    assert plain_robot.open(operator.seal(OP_PAYLOAD, seq=1, peer=0xAD)) == "wrong_role"
+    assert operator.open(cloud.seal(PAYLOAD, seq=1, peer=0xCC)) == "wrong_role"
+
+
+def test_a_frame_relabelled_as_an_operators_is_forged() -> None:
+    # the role is authenticated and keys the sender's session: a cloud's frame with its role bits set to
+    # the operator's passes the role check but not the MAC
+    sec = MODES[0]
+    robot, _ = _teleop_pair(sec)
+    cloud = Envelope(ROLE_CLOUD, sec, 0xCC, max_payload=max_payload(7), config=CONFIG)
+    frame = bytearray(cloud.seal(OP_PAYLOAD, seq=1, peer=0xAA))
+    frame[1] = (frame[1] & ~0x03) | ROLE_OPERATOR
+    assert robot.open(bytes(frame)) == "forged"
+
+
+@pytest.mark.parametrize("role, peer_role", [
+    (ROLE_ROBOT, ROLE_ROBOT), (ROLE_CLOUD, ROLE_CLOUD), (ROLE_OPERATOR, ROLE_OPERATOR),
+    (ROLE_ROBOT, 0), (ROLE_ROBOT, 4), (0, ROLE_ROBOT), (4, None),
+])
+def test_a_role_and_peer_role_that_are_not_two_roles_raise(role, peer_role) -> None:
+    with pytest.raises(LocalError, match="role and peer_role must be two of"):
+        Envelope(role, MODES[0], 0xAA, max_payload=max_payload(7), config=CONFIG, peer_role=peer_role)

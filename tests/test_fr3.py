@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from cloud_node.controllers.cartesian_impedance import CartesianImpedance
-from cloud_node.model import PinocchioModel
+from common.physics.pinocchio_model import PinocchioModel
 from common.config.scenario import bundled_models_dir
 from common.config.load import load_scenario
-from robot_node.plant import MujocoPlant
+from common.physics.mujoco_plant import MujocoPlant
 from tdpa.lockstep import simulate
 
 FR3 = bundled_models_dir() / "fr3.xml"

@@ -12,7 +12,8 @@ import pytest
 
 from common.config.build import build
 from common.errors import ConfigError, LocalError
-from operator_node.human import Human, HumanConfig
+from common.config.human import HumanConfig
+from operator_node.human import Human
 
 TS = 1e-3  # [s]
 

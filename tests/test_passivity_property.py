@@ -85,3 +85,22 @@ def test_without_the_pc_the_same_check_fails() -> None:
     sc = load_scenario("planar-fig5", variant="no-tdpa", overrides=["scenario.duration_s=2.0"])
     result = simulate(sc, up=ScriptedLink([(50, 1)], 0.0, 0), down=ScriptedLink([(50, 1)], 0.0, 1))
     assert not result.summary["passivity_ok"] and result.summary["passivity_margin_min_J"] < -1.0
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
+       seed=st.integers(0, 2**16), t_auto=st.floats(0.3, 1.2), t_back=st.floats(1.3, 2.2),
+       policy=st.sampled_from(["hold", "continue", "safe"]), start=st.sampled_from(["approach", "blend", "nearest"]))
+def test_teleoperation_stays_passive_through_both_switches(up, down, loss_up, loss_down, seed, t_auto, t_back,
+                                                           policy, start) -> None:
+    """The wave channel of tele-operation (tdpa/teleop_lockstep.py): E_obs >= 0 at every step, through a
+    switch to autonomous replay and back, with no energy reset, whatever the channel did to the mode
+    requests and acks."""
+    sc = load_scenario("planar-teleop", overrides=[
+        "scenario.duration_s=2.5", f"teleop.on_link_loss={policy}", f"teleop.replay_start={start}",
+        "teleop.replay_approach_s=0.3",
+        f'teleop.switch=[{{t = {t_auto}, mode = "autonomous"}}, {{t = {t_back}, mode = "teleop"}}]'])
+    result = simulate(sc, up=ScriptedLink(up, loss_up, seed), down=ScriptedLink(down, loss_down, seed + 1))
+    e_obs = result.arrays["E_obs"]
+    assert np.all(e_obs >= -PASSIVITY_TOL_J), f"min E_obs {e_obs.min():.3g} J at step {e_obs.argmin()}"
+    assert result.summary["passivity_ok"]

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cloud_node.model import PinocchioModel
+from common.physics.pinocchio_model import PinocchioModel
 from common.config.scenario import bundled_models_dir
 from common.errors import ConfigError
-from robot_node.plant import MujocoPlant
+from common.physics.mujoco_plant import MujocoPlant
 
 PLANAR = bundled_models_dir() / "planar2dof.xml"
 

@@ -15,7 +15,7 @@ from common.runtime.runlog import load
 from common.wire.shared_config import SharedConfig, describe
 from nodes import summary, tdpa
 from robot_node.core import RobotCore
-from robot_node.plant import MujocoPlant
+from common.physics.mujoco_plant import MujocoPlant
 
 SEC = lockstep_security(0)
 

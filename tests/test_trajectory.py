@@ -3,6 +3,8 @@ a monotone blend with flat ends, and the argument checks."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -72,3 +74,83 @@ def test_bad_arguments() -> None:
         Quintic(np.zeros((2, 2)), np.ones((2, 2)), 1.0)
     with pytest.raises(LocalError, match="duration > 0"):
         blend_weight(0.1, 0.0)
+
+
+# --- Ramp: a position channel's weight turning on or off at a mode switch ---
+
+from common.control.trajectory import Ramp  # noqa: E402
+
+
+def _steps_to_target(ramp: Ramp, limit: int = 100_000) -> tuple[int, list[float]]:
+    values = []
+    while ramp.value != ramp.target and len(values) < limit:
+        values.append(ramp.step())
+    return len(values), values
+
+
+@pytest.mark.parametrize("ts, ramp_s, steps", [(0.001, 0.1, 100), (0.001, 0.5, 500), (0.002, 0.3, 150),
+                                               (0.001, 0.001, 1), (0.001, 0.7, 700), (0.001, 1.0, 1000)])
+def test_a_ramp_reaches_its_target_in_ramp_s_over_ts_steps(ts: float, ramp_s: float, steps: int) -> None:
+    ramp = Ramp(ts, ramp_s)
+    assert ramp.value == 0.0 and ramp.step() == 0.0  # at its target: it stays
+    ramp.target = 1.0
+    n, values = _steps_to_target(ramp)
+    assert n == steps and values[-1] == 1.0
+    assert ramp.step() == 1.0  # and stays there
+    ramp.target = 0.0
+    assert _steps_to_target(ramp)[0] == steps and ramp.value == 0.0
+
+
+def test_a_300_ms_ramp_at_1_ms_takes_300_steps() -> None:  # the default teleop.channel_ramp_s
+    ramp = Ramp(0.001, 0.3)
+    ramp.target = 1.0
+    assert _steps_to_target(ramp)[0] == 300
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.sampled_from([0.0005, 0.001, 0.002]), st.integers(0, 2000), st.floats(0.0, 1.0), st.sampled_from([0.0, 1.0]))
+def test_a_ramp_moves_at_its_rate_and_never_overshoots(ts: float, periods: int, start: float, target: float) -> None:
+    # the channel's targets are off (0) and on (1); from anywhere in [0, 1]
+    ramp_s = periods * ts
+    ramp = Ramp(ts, ramp_s, start)
+    assert ramp.value == start
+    ramp.target = target
+    rate = ts / ramp_s if ramp_s > 0 else 1.0
+    n, values = _steps_to_target(ramp, limit=periods + 2)
+    assert values == [] or values[-1] == target  # it arrives exactly
+    # ceil(distance / rate) steps: the last takes what is left, up to 1e-9 of the rate more, so the rounding
+    # of whole steps (test_a_300_ms_ramp_at_1_ms_takes_300_steps) cannot add one; within 2e-9 of a whole
+    # number either count is right, the rounding of the sum deciding
+    k = abs(target - start) / rate
+    assert n == 0 if start == target else n in {max(1, math.ceil(k - 2e-9)), max(1, math.ceil(k - 5e-10))}
+    if start == 1.0 - target:
+        assert n == max(1, periods)  # a full swing takes ramp_s / ts steps exactly (ramp_s = 0: one)
+    lo, hi = min(start, target), max(start, target)
+    steps = np.abs(np.diff([start, *values]))
+    assert all(lo <= v <= hi for v in values)  # never past the target
+    assert np.all(np.diff([start, *values]) * np.sign(target - start) >= 0)  # monotone toward the target
+    if n:  # each step at the rate; the last what is left: more than nothing, at most 1e-9 of the rate over
+        np.testing.assert_allclose(steps[:-1], rate, rtol=1e-12, atol=0)
+        assert 0 < steps[-1] <= rate * (1 + 1e-9)
+
+
+def test_a_zero_ramp_jumps_at_once() -> None:
+    ramp = Ramp(0.001, 0.0)
+    ramp.target = 1.0
+    assert ramp.step() == 1.0
+    ramp.target = 0.0
+    assert ramp.step() == 0.0
+    on = Ramp(0.001, 0.0, 1.0)
+    assert on.value == on.target == 1.0 and on.step() == 1.0
+
+
+def test_a_ramp_reversed_midway_turns_back_without_a_jump() -> None:
+    ramp = Ramp(0.001, 0.1)
+    ramp.target = 1.0
+    for _ in range(40):
+        ramp.step()
+    assert ramp.value == pytest.approx(0.4, abs=1e-12)
+    ramp.target = 0.0
+    assert ramp.step() == pytest.approx(0.39, abs=1e-12)
+    n, _ = _steps_to_target(ramp)
+    assert n == 39 and ramp.value == 0.0

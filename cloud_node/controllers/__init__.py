@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from cloud_node.model import PinocchioModel
+from common.physics.pinocchio_model import PinocchioModel
 from common.config.scenario import ControllerSection
 from common.control.controller import Controller, controllers
 

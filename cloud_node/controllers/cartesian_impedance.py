@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from cloud_node.model import PinocchioModel
+from common.physics.pinocchio_model import PinocchioModel
 from common.control.controller import ControllerPlugin, register
 from common.errors import ConfigError
 from common.config.fields import doc, positive

@@ -13,6 +13,7 @@ import types
 import typing
 from typing import Any, Mapping
 
+from common.config.fields import choice
 from common.errors import ConfigError, LocalError
 
 
@@ -89,6 +90,23 @@ def _unknown_key(key: str, prefix: str, names: list[str], elsewhere: Mapping[str
     extra = f"; did you mean '{paths[hint[0]]}'?" if hint else ""
     valid = f"{whose} keys: {', '.join(names)}" if whose else f"valid: {', '.join(prefix + n for n in names)}"
     return ConfigError(f"unknown key '{prefix}{key}'{extra} ({valid})")
+
+
+def build_plugin(data: Mapping[str, Any], prefix: str, plugins: Mapping[str, Any], default: str,
+                 what: str) -> tuple[str, Any]:
+    """(name, its config) of a table whose ``name`` (default ``default``) picks one of ``plugins`` (each
+    with a ``config`` dataclass) and whose other keys are that plugin's own: a key of another plugin is
+    named as such, any other is unknown. ``what``: the plugins' kind, for the errors."""
+    name = _coerce(str, data.get("name", default), f"{prefix}name")
+    choice(name, tuple(plugins), f"{prefix}name")
+    own = _keys(plugins[name].config)
+    for key in data:
+        if key == "name" or key in own:
+            continue
+        if any(key in _keys(p.config) for p in plugins.values()):
+            raise ConfigError(f"{prefix}{key}: not a key of {what} '{name}' (its keys: {', '.join(own)})")
+        raise _unknown_key(key, prefix, ["name", *own])
+    return name, build(plugins[name].config, {k: v for k, v in data.items() if k != "name"}, prefix=prefix)
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

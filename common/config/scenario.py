@@ -17,11 +17,12 @@ import numpy as np
 from common.errors import ConfigError, EnvironmentFailure, LocalError
 from common.channel import SCHEMES as CHANNEL_SCHEMES
 from common.control.controller import controllers
-from common.config.build import _coerce, _keys, _unknown_key, build
+from common.config.build import build_plugin
 from common.config.faults import FaultSection
 from common.config.fields import choice, doc, one_of, positive
 from common.config.netem import NetemSection
 from common.config.tdpa import CUSTOM, VARIANTS, TdpaSection, variant_of
+from common.config.teleop import TeleopSection
 
 REFERENCE_KINDS: tuple[str, ...] = ("point", "circle")
 
@@ -114,17 +115,7 @@ class ControllerSection:
     @classmethod
     def from_table(cls, data: Mapping[str, Any], prefix: str) -> "ControllerSection":
         """[controller]: ``name``, then the named controller's own keys, built by its config dataclass."""
-        plugins = controllers()
-        name = _coerce(str, data.get("name", cls.name), f"{prefix}name")
-        choice(name, tuple(plugins), f"{prefix}name")
-        own = _keys(plugins[name].config)
-        for key in data:
-            if key == "name" or key in own:
-                continue
-            if any(key in _keys(p.config) for p in plugins.values()):
-                raise ConfigError(f"{prefix}{key}: not a key of controller '{name}' (its keys: {', '.join(own)})")
-            raise _unknown_key(key, prefix, ["name", *own])
-        return cls(name, build(plugins[name].config, {k: v for k, v in data.items() if k != "name"}, prefix=prefix))
+        return cls(*build_plugin(data, prefix, controllers(), cls.name, "controller"))
 
     @classmethod
     def plugin_tables(cls) -> list[tuple[str, str, type]]:
@@ -169,6 +160,7 @@ class Scenario:
     tdpa: TdpaSection = field(default_factory=TdpaSection)
     netem: NetemSection = field(default_factory=NetemSection)
     faults: tuple[FaultSection, ...] = ()
+    teleop: TeleopSection = field(default_factory=TeleopSection)
     variant: str = field(default="modified", init=False, metadata=doc(
         "—", one_of(VARIANTS), "Named [tdpa] switches (table below) that fill the ones the file's [tdpa] "
         "leaves out; `--variant` sets them over the file's instead. A run reports the variant its switches "
@@ -182,6 +174,8 @@ class Scenario:
         if missing:
             raise ConfigError(f"tdpa.scheme = '{self.tdpa.scheme}' needs the controller's {', '.join(missing)}, "
                               f"which controller '{plugin.name}' does not provide")
+        if self.teleop.enabled and self.teleop.channel == "wave" and self.tdpa.scheme != "wave":
+            raise ConfigError(f"teleop.channel = 'wave' needs tdpa.scheme = 'wave', got '{self.tdpa.scheme}'")
         if self.tdpa.drift_compensation:
             # Schur check without the model: a full matrix is checked here, a diagonal per entry.
             k = np.asarray(self.tdpa.k_pos, dtype=float)
@@ -190,6 +184,23 @@ class Scenario:
     def model_path(self) -> Path:
         """The robot's MJCF (``robot.model``), for Pinocchio: a path (relative to the config's folder) or a bundled name."""
         return self._find_model(self.robot.model, "robot.model")
+
+    def master_path(self) -> Path:
+        """The master device's MJCF (``teleop.master_model``), which the operator's MuJoCo loads."""
+        return self._find_model(self.teleop.master_model, "teleop.master_model")
+
+    def replay_path(self) -> Path | None:
+        """``teleop.replay_file`` (relative to the config's folder, else the working directory), or None."""
+        name = self.teleop.replay_file
+        if not name:
+            return None
+        given = Path(name).expanduser()
+        candidates = [given] if given.is_absolute() else [
+            *([Path(self.source).parent / given] if self.source else []), Path.cwd() / given]
+        for c in candidates:
+            if c.is_file():
+                return c.resolve()
+        raise ConfigError(f"teleop.replay_file = '{name}' not found")
 
     def scene_path(self) -> Path:
         """The MJCF that MuJoCo loads: ``robot.scene``, or the model when empty."""

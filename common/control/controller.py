@@ -56,7 +56,7 @@ CAPABILITIES: dict[str, type] = {"damping_power": DampingPower, "damping_matrix"
 @dataclass(frozen=True)
 class ControllerPlugin:
     """name: ``controller.name``; config: the frozen dataclass of its keys; build(config, model, ts_s):
-    its controller for the cloud's kinematic model (cloud_node.model.PinocchioModel) and the control
+    its controller for the cloud's kinematic model (common.physics.pinocchio_model.PinocchioModel) and the control
     period ts_s [s]; provides: the :data:`CAPABILITIES` that controller has."""
 
     name: str

@@ -35,6 +35,10 @@ class Mode(StrEnum):
     AUTONOMOUS = "autonomous"  # the slave replays a recording, the master follows the slave
 
 
+MODE_CODE: dict[Mode, int] = {Mode.TELEOP: 0, Mode.AUTONOMOUS: 1}  # a mode in a packet (common/wire/codec.py)
+MODES_BY_CODE: dict[int, Mode] = {code: mode for mode, code in MODE_CODE.items()}
+
+
 class Transition(StrEnum):
     """A change of the slave's mode: the caller runs the switch actions that belong to it."""
 

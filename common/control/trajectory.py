@@ -1,4 +1,4 @@
-"""Quintic joint-space segments: minimum-jerk moves and the blend profile of a replay start.
+"""Quintic joint-space segments: minimum-jerk moves, the blend profile of a replay start, and a linear ramp.
 
 A quintic is the lowest-order polynomial that meets a position, velocity and acceleration at both
 ends; with zero end velocities and accelerations it is the minimum-jerk move (Flash and Hogan), whose
@@ -6,6 +6,8 @@ peak speed is 1.875 |q1 - q0| / T at T / 2.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -69,3 +71,23 @@ def blend_weight(t_s: float | np.ndarray, duration_s: float
     if np.ndim(t_s) == 0:
         return float(sigma), float(d_sigma), float(dd_sigma)
     return sigma, d_sigma, dd_sigma
+
+
+class Ramp:
+    """A weight in [0, 1] moving linearly to its target over ``ramp_s`` [s] (0: at once), stepped per period
+    ``ts_s`` [s]: a position channel turning on or off at a mode switch."""
+
+    def __init__(self, ts_s: float, ramp_s: float, value: float = 0.0) -> None:
+        self.rate = ts_s / ramp_s if ramp_s > 0 else 1.0
+        self.value = value
+        self.target = value
+
+    def step(self) -> float:
+        """One period on; the weight now (exactly the target after ramp_s / ts periods: the last step
+        takes what is left, so rounding cannot add a period)."""
+        d = self.target - self.value
+        if abs(d) <= self.rate * (1.0 + 1e-9):
+            self.value = self.target
+        else:
+            self.value += math.copysign(self.rate, d)
+        return self.value

@@ -14,6 +14,7 @@ from common.wire.envelope import Security
 from common.channel import Port
 from common.runtime.histogram import Histogram
 from common.runtime.realtime import enter_loop
+from common.runtime.records import FIELDS
 from common.runtime.recorder import LogOptions, Recorder
 from common.runtime.scheduler import FixedRateScheduler
 from common.wire.receiver import Receiver
@@ -149,15 +150,15 @@ class LiveSummary:
 
 
 def begin_loop(out: Path, n_dof: int, ident: dict, sched: FixedRateScheduler, rt_priority: int | None,
-               cpu: int | None, log: LogOptions) -> tuple[Recorder, LiveSummary, dict]:
+               cpu: int | None, log: LogOptions, fields: dict = FIELDS) -> tuple[Recorder, LiveSummary, dict]:
     """Everything between a node's set-up and its first cycle: the start-up summary, the recorder that
-    streams the log to ``out/log/`` as ``log`` says, the real-time policy
+    streams the log to ``out/log/`` as ``log`` says (in the schema ``fields``), the real-time policy
     (:func:`common.runtime.realtime.enter_loop`), the 'ready' file a launcher waits for, the first
     deadline. Returns the recorder, the live summary and the policy that took effect."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "log.npz").unlink(missing_ok=True)  # a folder of an earlier version reused: never leave its log
     live = LiveSummary(out, ident)
-    recorder = Recorder(n_dof, folder=out, options=log)
+    recorder = Recorder(n_dof, folder=out, options=log, fields=fields)
     realtime = enter_loop(sched, rt_priority, cpu)
     (out / "ready").touch()  # bound and about to loop: a launcher may start the peer now
     sched.start()

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from common.errors import LocalError
+from common.runtime.records import FIELDS
 from common.runtime.runlog import FLUSH_EVERY_ROWS, LOG_DIR, ColumnWriter, RunLog, load
 
 WINDOW_CHUNKS = 8  # chunks a streaming recorder keeps in memory: 800 rows (0.8 s, 0.5 MB for 7 joints) by default
@@ -34,19 +35,19 @@ class LogOptions:
 class Recorder:
     """Records the rows of a run of ``n_dof`` joints: in memory for ``capacity`` rows, or streamed to
     ``folder``/log (``capacity`` then unused) as ``options`` say, from a window of ``window`` rows
-    (default ``WINDOW_CHUNKS`` chunks). A kept row's ``t`` column says which cycle it is.
+    (default ``WINDOW_CHUNKS`` chunks). ``fields``: the log's schema (common.runtime.records.SCHEMAS). A kept row's ``t`` column says which cycle it is.
     """
 
     def __init__(self, n_dof: int, *, capacity: int = 0, folder: Path | None = None,
-                 options: LogOptions = LogOptions(), window: int | None = None) -> None:
+                 options: LogOptions = LogOptions(), window: int | None = None, fields: dict = FIELDS) -> None:
         chunk = options.chunk_rows
         window = WINDOW_CHUNKS * chunk if window is None else window
         if options.every < 1 or chunk < 1 or (folder is not None and window < chunk):
             raise LocalError(f"bad recorder settings: every={options.every}, chunk_rows={chunk}, window={window}")
-        self.writer = (ColumnWriter(Path(folder) / LOG_DIR, n_dof, max_bytes=options.max_bytes)
+        self.writer = (ColumnWriter(Path(folder) / LOG_DIR, n_dof, max_bytes=options.max_bytes, fields=fields)
                        if folder is not None else None)
         self.folder = folder
-        self.log = RunLog(window if folder is not None else capacity, n_dof)
+        self.log = RunLog(window if folder is not None else capacity, n_dof, fields)
         self.every = options.every
         self.chunk_rows = chunk
         self.rows = 0  # rows recorded

@@ -12,6 +12,9 @@ which is how a real run's two logs are merged (tdpa/merge.py):
 * ``E_obs`` [J], the observed channel energy (eq. 9), needs both ports: lockstep logs it, and the
   merge of a real run's logs computes it.
 
+The tele-operation topology (docs/SHARED_CONTROL.md) has a log of its own (:data:`TELEOP_FIELDS`): the
+slave station logs :class:`PlantRecord` and :class:`SlaveRecord`, the operator station :class:`MasterRecord`.
+
 A record refers to its node's arrays without copying them: write it in the cycle it was made.
 """
 
@@ -71,8 +74,47 @@ class CloudRecord(NamedTuple):
     W2: float
 
 
+class SlaveRecord(NamedTuple):
+    """The slave station's core in a cycle (tele-operation): the proxy, the tracker's target, the mode
+    and the slave's wave port (``alpha_s``: its PC's coefficient). The arm itself is a PlantRecord."""
+
+    p: Joints  # the proxy [rad]
+    dp: Joints  # [rad/s]
+    q_ref: Joints  # the tracker's target [rad]: the proxy, or the replay; NaN while the joints are damped
+    q_mr: Joints  # the master's position as last received [rad]
+    tau_int: Joints  # the interaction torque the arm applies to its environment [N·m]
+    mode_s: float  # the slave's mode: 0 teleop, 1 autonomous
+    replay: float  # the replay's state (common.wire.codec.REPLAY_STATES)
+    w_s: float  # the slave's position-channel weight [0, 1]
+    alpha_s: float
+    Es_in: float  # slave port energies [J]
+    Es_out: float
+    Es_diss: float
+    Ws: float
+
+
+class MasterRecord(NamedTuple):
+    """The operator station in a cycle: the master device, the human's hand, the mode and the master's
+    wave port (``alpha_m``: its PC's coefficient)."""
+
+    q_m: Joints  # master joints [rad]
+    dq_m: Joints  # [rad/s]
+    tau_m: Joints  # the port's torque on the master, without gravity [N·m]
+    tau_h: Joints  # the human's torque [N·m]
+    E_h: float  # the energy the human put into the master [J], cumulative
+    q_sr: Joints  # the slave's position as last received [rad]
+    mode_m: float  # the mode the slave last acknowledged: 0 teleop, 1 autonomous
+    w_m: float  # the master's position-channel weight [0, 1]
+    alpha_m: float
+    Em_in: float  # master port energies [J]
+    Em_out: float
+    Em_diss: float
+    Wm: float
+
+
 CLOCK: tuple[str, ...] = ("t", "t_clock")
 RECORDS: tuple[type, ...] = (PlantRecord, RobotRecord, CloudRecord)
+TELEOP_RECORDS: tuple[type, ...] = (PlantRecord, SlaveRecord, MasterRecord)
 ROBOT_FIELDS: tuple[str, ...] = CLOCK + PlantRecord._fields + RobotRecord._fields  # what the robot node logs
 CLOUD_FIELDS: tuple[str, ...] = CLOCK + CloudRecord._fields  # what the cloud node logs
 
@@ -81,9 +123,16 @@ def _shape(tp) -> tuple[int | str, ...]:
     return (typing.get_args(tp)[1],) if typing.get_origin(tp) is Annotated else ()
 
 
-# field -> per-cycle shape ("n" = joints), in the log's order
-FIELDS: dict[str, tuple[int | str, ...]] = {
-    **{name: () for name in CLOCK},
-    **{name: _shape(tp) for rec in RECORDS for name, tp in typing.get_type_hints(rec, include_extras=True).items()},
-    "E_obs": (),
-}
+def _fields(records: tuple[type, ...]) -> dict[str, tuple[int | str, ...]]:
+    return {
+        **{name: () for name in CLOCK},
+        **{name: _shape(tp) for rec in records for name, tp in typing.get_type_hints(rec, include_extras=True).items()},
+        "E_obs": (),
+    }
+
+
+# field -> per-cycle shape ("n" = joints), in the log's order: the cloud topology's log, and the tele-operation
+# topology's (its E_obs: both wave ports' energies)
+FIELDS: dict[str, tuple[int | str, ...]] = _fields(RECORDS)
+TELEOP_FIELDS: dict[str, tuple[int | str, ...]] = _fields(TELEOP_RECORDS)
+SCHEMAS: dict[str, dict[str, tuple[int | str, ...]]] = {"cloud": FIELDS, "teleop": TELEOP_FIELDS}

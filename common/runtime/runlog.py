@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import ConfigError, EnvironmentFailure
-from common.runtime.records import FIELDS
+from common.runtime.records import FIELDS, SCHEMAS
 
 LOG_DIR = "log"  # a run folder's log, one file per field
 FLUSH_EVERY_ROWS = 100  # rows per append: what a kill -9 may lose at most (0.1 s at 1 kHz)
@@ -41,10 +41,10 @@ def _shape(shape: tuple[int | str, ...], n_dof: int) -> tuple[int, ...]:
 class RunLog:
     """Rows of every field in arrays preallocated for ``capacity`` rows (NaN until written)."""
 
-    def __init__(self, capacity: int, n_dof: int) -> None:
+    def __init__(self, capacity: int, n_dof: int, fields: dict = FIELDS) -> None:
         self.capacity = capacity
         self.n_dof = n_dof
-        self.arrays = {name: np.full((capacity, *_shape(shape, n_dof)), np.nan) for name, shape in FIELDS.items()}
+        self.arrays = {name: np.full((capacity, *_shape(shape, n_dof)), np.nan) for name, shape in fields.items()}
 
 
 def _header(rows: int, shape: tuple[int, ...]) -> bytes:
@@ -59,9 +59,9 @@ class ColumnWriter:
     node reports without ending the run (None while it goes on).
     """
 
-    def __init__(self, folder: Path, n_dof: int, *, max_bytes: float = float("inf")) -> None:
+    def __init__(self, folder: Path, n_dof: int, *, max_bytes: float = float("inf"), fields: dict = FIELDS) -> None:
         self.folder = Path(folder)
-        self.shapes = {name: _shape(shape, n_dof) for name, shape in FIELDS.items()}
+        self.shapes = {name: _shape(shape, n_dof) for name, shape in fields.items()}
         self.row_bytes = 8 * sum(int(np.prod(s)) for s in self.shapes.values())
         self.max_bytes = max_bytes
         self.rows = 0
@@ -124,7 +124,8 @@ def _log_dir(path: Path) -> Path | None:
 
 def _load_columns(folder: Path) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {}
-    for name in FIELDS:
+    fields = SCHEMAS["teleop"] if (folder / "q_m.npy").is_file() else FIELDS  # the topology's schema
+    for name in fields:
         path = folder / f"{name}.npy"
         if not path.is_file():
             raise ConfigError(f"{folder}: not a tdpa run log (no {name}.npy)")
@@ -139,7 +140,8 @@ def _load_columns(folder: Path) -> dict[str, np.ndarray]:
 def load(path: str | Path) -> dict[str, np.ndarray]:
     """Read a run's log into a dict of arrays, memory-mapped (read when used): a run folder, its
     ``log`` folder, or a ``log.npz`` of an earlier version. A log that is missing, corrupt or not a
-    tdpa run log (one without every field of :data:`FIELDS`) raises ConfigError naming it."""
+    tdpa run log (one without every field of :data:`FIELDS`, or of the tele-operation's schema when it has
+    its ``q_m``) raises ConfigError naming it."""
     path = Path(path)
     if path.is_dir():
         folder = _log_dir(path)

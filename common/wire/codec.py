@@ -1,6 +1,8 @@
-"""Packet codec: state (robot -> cloud) and command (cloud -> robot) packets, msgpack-encoded.
+"""Packet codec: state (robot -> cloud) and command (cloud -> robot) packets, and the tele-operation
+topology's operator (operator -> slave robot) and slave (slave -> operator) packets, msgpack-encoded.
 
-Wire format: a msgpack array ``[version, kind, seq, t_ns, echo_seq, echo_t_ns, e_in, *vectors]``.
+Wire format: a msgpack array ``[version, kind, seq, t_ns, echo_seq, echo_t_ns, e_in, *ints, *vectors]``;
+only the tele-operation kinds have ints (their mode fields, common/control/mode.py).
 Vectors travel as little-endian float64 bytes, so a peer in any language reads them without a
 schema. In the wave scheme (docs/WAVE.md) the state's ``dq`` carries the wave ``u`` and the command's
 ``tau`` the wave ``v``; ``e_in`` is then the sender's cumulative sent wave energy. ``decode`` either returns a packet or raises :class:`RemoteError`, never anything else.
@@ -19,9 +21,14 @@ from common.errors import LocalError, RemoteError
 PROTOCOL_VERSION = 1
 KIND_STATE = 1
 KIND_COMMAND = 2
+KIND_OPERATOR = 3
+KIND_SLAVE = 4
 _F64 = np.dtype("<f8")
 _HEADER = 7  # version, kind, seq, t_ns, echo_seq, echo_t_ns, e_in
-_FIELDS = {KIND_STATE: _HEADER + 2, KIND_COMMAND: _HEADER + 1}  # kind -> array length
+# kind -> (ints after the header, vectors)
+_LAYOUT = {KIND_STATE: (0, 2), KIND_COMMAND: (0, 1), KIND_OPERATOR: (2, 2), KIND_SLAVE: (3, 2)}
+_FIELDS = {kind: _HEADER + ints + vectors for kind, (ints, vectors) in _LAYOUT.items()}  # kind -> array length
+REPLAY_STATES: tuple[str, ...] = ("idle", "approach", "replay", "done")  # SlavePacket.replay's codes
 
 
 class StatePacket(NamedTuple):
@@ -58,7 +65,50 @@ class CommandPacket(NamedTuple):
     tau: np.ndarray
 
 
-Packet = StatePacket | CommandPacket
+class OperatorPacket(NamedTuple):
+    """Operator -> slave robot (tele-operation).
+
+    seq, t_ns, echo_seq, echo_t_ns: as in :class:`StatePacket` (echo of the newest slave packet).
+    e_in: the master port's cumulative sent wave energy [J].
+    mode_req: the requested mode, 0 teleop, 1 autonomous; epoch: its request's number (>= 0, monotone).
+    u: the master's wave [sqrt(W)], shape (n,) (the raw-positions ablation: dq_m [rad/s]).
+    q_m: the master's joints [rad], shape (n,), for the position channel.
+    """
+
+    seq: int
+    t_ns: int
+    echo_seq: int
+    echo_t_ns: int
+    e_in: float
+    mode_req: int
+    epoch: int
+    u: np.ndarray
+    q_m: np.ndarray
+
+
+class SlavePacket(NamedTuple):
+    """Slave robot -> operator (tele-operation).
+
+    seq, t_ns, echo_seq, echo_t_ns, e_in: as in :class:`OperatorPacket`, of the slave's port.
+    mode_active: the slave's mode (0 teleop, 1 autonomous); ack_epoch: the operator epoch it belongs to.
+    replay: the replay's state, an index into :data:`REPLAY_STATES`.
+    v: the slave's wave [sqrt(W)], shape (n,) (the raw-positions ablation: dq_s [rad/s]).
+    q_s: the slave's joints [rad], shape (n,).
+    """
+
+    seq: int
+    t_ns: int
+    echo_seq: int
+    echo_t_ns: int
+    e_in: float
+    mode_active: int
+    ack_epoch: int
+    replay: int
+    v: np.ndarray
+    q_s: np.ndarray
+
+
+Packet = StatePacket | CommandPacket | OperatorPacket | SlavePacket
 
 
 def _vec(a: np.ndarray) -> bytes:
@@ -73,8 +123,13 @@ def encode(packet: Packet) -> bytes:
     if type(packet) is StatePacket:
         seq, t_ns, echo_seq, echo_t_ns, e_in, dq, q = packet
         return _PACK([PROTOCOL_VERSION, KIND_STATE, seq, t_ns, echo_seq, echo_t_ns, float(e_in), _vec(dq), _vec(q)])
-    seq, t_ns, echo_seq, echo_t_ns, e_in, tau = packet
-    return _PACK([PROTOCOL_VERSION, KIND_COMMAND, seq, t_ns, echo_seq, echo_t_ns, float(e_in), _vec(tau)])
+    if type(packet) is CommandPacket:
+        seq, t_ns, echo_seq, echo_t_ns, e_in, tau = packet
+        return _PACK([PROTOCOL_VERSION, KIND_COMMAND, seq, t_ns, echo_seq, echo_t_ns, float(e_in), _vec(tau)])
+    kind = KIND_OPERATOR if type(packet) is OperatorPacket else KIND_SLAVE
+    head, vectors = packet[:5], packet[-2:]
+    return _PACK([PROTOCOL_VERSION, kind, *head[:4], float(head[4]), *(int(i) for i in packet[5:-2]),
+                  *(_vec(v) for v in vectors)])
 
 
 MAX_DOF = 32  # the most joints a receiver admits a peer's packet for, before the MAC: a peer set up for
@@ -83,8 +138,8 @@ MAX_DOF = 32  # the most joints a receiver admits a peer's packet for, before th
 
 def max_payload(n_dof: int) -> int:
     """The longest payload a packet for ``n_dof`` joints can have [bytes]: a msgpack array header,
-    seven header fields of at most 9 bytes each, and two vectors with their bin headers."""
-    return 1 + 7 * 9 + 2 * (5 + 8 * n_dof)
+    seven header fields and up to three ints of at most 9 bytes each, and two vectors with their bin headers."""
+    return 1 + 10 * 9 + 2 * (5 + 8 * n_dof)
 
 
 class Decoder:
@@ -118,8 +173,13 @@ class Decoder:
                               f"echo_seq={echo_seq!r} echo_t_ns={echo_t_ns!r}")
         if type(e_in) is not float or not 0.0 <= e_in < math.inf:  # NaN fails the comparison
             raise RemoteError(f"field e_in is not a finite non-negative float: {e_in!r}")
+        ints, n_vectors = _LAYOUT[kind]
+        mode = obj[_HEADER:_HEADER + ints]
+        if any(type(i) is not int or i < 0 for i in mode) or (ints and mode[0] > 1) or (
+                kind == KIND_SLAVE and mode[2] >= len(REPLAY_STATES)):
+            raise RemoteError(f"bad mode fields of packet kind {kind}: {mode!r}")
         nb = self._vec_bytes
-        vectors = obj[_HEADER:]
+        vectors = obj[_HEADER + ints:]
         for i, value in enumerate(vectors):
             if type(value) is not bytes or len(value) != nb:
                 size = len(value) if isinstance(value, (bytes, str, list)) else type(value).__name__
@@ -130,4 +190,7 @@ class Decoder:
         n = self.n_dof
         if kind == KIND_STATE:
             return StatePacket(seq, t_ns, echo_seq, echo_t_ns, e_in, flat[:n], flat[n:])
-        return CommandPacket(seq, t_ns, echo_seq, echo_t_ns, e_in, flat)
+        if kind == KIND_COMMAND:
+            return CommandPacket(seq, t_ns, echo_seq, echo_t_ns, e_in, flat)
+        cls = OperatorPacket if kind == KIND_OPERATOR else SlavePacket
+        return cls(seq, t_ns, echo_seq, echo_t_ns, e_in, *mode, flat[:n], flat[n:])

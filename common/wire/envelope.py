@@ -6,7 +6,7 @@ Wire format (little-endian), in front of the codec's msgpack payload::
     configuration digest (18 bytes, common/wire/shared_config.py)
     body (payload, or ChaCha20-Poly1305 ciphertext with its 16-byte tag) | MAC tag (16 bytes, mac mode)
 
-flags: bits 0-1 the sender's role (:class:`Role`: 1 robot, 2 cloud; 3 is free for a third node), bit 2
+flags: bits 0-1 the sender's role (:class:`Role`: 1 robot, 2 cloud, 3 operator), bit 2
 MAC, bit 3 encrypted. The digest names what the two nodes must share (scheme, joints, period, model,
 the scheme's parameters); a receiver refuses a peer whose digest is not its own. A session id is a
 random u64 drawn by each node process at start; the peer session is the id of the peer incarnation
@@ -40,9 +40,10 @@ class Role(IntEnum):
 
     ROBOT = 1
     CLOUD = 2
+    OPERATOR = 3  # the tele-operation topology's master station, in the cloud's place
 
 
-ROLE_ROBOT, ROLE_CLOUD = Role.ROBOT, Role.CLOUD
+ROLE_ROBOT, ROLE_CLOUD, ROLE_OPERATOR = Role.ROBOT, Role.CLOUD, Role.OPERATOR
 ROLE_NAMES = {role: role.name.lower() for role in Role}
 FLAG_MAC, FLAG_ENCRYPT = 0x04, 0x08
 _MODE_FLAGS = {"insecure": 0, "mac": FLAG_MAC, "encrypt": FLAG_ENCRYPT}
@@ -104,21 +105,23 @@ def _aead_class():
 class Envelope:
     """Seals this node's packets and opens the peer's.
 
-    role: this node's role (ROLE_ROBOT or ROLE_CLOUD); session: this process's session id (u64, != 0);
+    role: this node's role (a :class:`Role`); peer_role: the role it talks to (default: a robot talks to
+    a cloud, any other role to a robot); session: this process's session id (u64, != 0);
     max_payload: the longest codec payload the peer can legitimately send [bytes]; longer frames are
     dropped as oversize before any other work. config: this node's configuration digest
     (:meth:`common.wire.shared_config.SharedConfig.digest`), sent in every frame.
     """
 
-    def __init__(self, role: int, security: Security, session: int, *, max_payload: int, config: bytes) -> None:
-        if role not in ROLE_NAMES:
-            raise LocalError(f"role must be one of {sorted(ROLE_NAMES)}, got {role}")
+    def __init__(self, role: int, security: Security, session: int, *, max_payload: int, config: bytes,
+                 peer_role: int | None = None) -> None:
+        if role not in ROLE_NAMES or (peer_role is not None and (peer_role not in ROLE_NAMES or peer_role == role)):
+            raise LocalError(f"role and peer_role must be two of {sorted(ROLE_NAMES)}, got {role} and {peer_role}")
         if not 0 < session < 1 << 64:
             raise LocalError(f"session id must be a non-zero u64, got {session}")
         if len(config) != DIGEST_BYTES:
             raise LocalError(f"a configuration digest has {DIGEST_BYTES} bytes, got {len(config)}")
         self.role = role
-        self.peer_role = ROLE_CLOUD if role == ROLE_ROBOT else ROLE_ROBOT
+        self.peer_role = peer_role or (ROLE_CLOUD if role == ROLE_ROBOT else ROLE_ROBOT)
         self.config = config
         self.security = security
         self.session = session

@@ -9,7 +9,8 @@ value, and can name what differs.
 
 Wire form, little-endian (18 bytes): scheme (the first 4 bytes of BLAKE2b of its name) | n_dof u16 |
 ts [µs] u32 | model (4 bytes of BLAKE2b of the robot model's MJCF) | the scheme's own shared
-parameters (4 bytes of BLAKE2b of their JSON, e.g. the wave impedance b). The protocol version is
+parameters (4 bytes of BLAKE2b of their JSON, e.g. the wave impedance b, and in the tele-operation
+topology its name and channel). The protocol version is
 the frame's own first byte.
 """
 
@@ -50,6 +51,8 @@ class SharedConfig:
 
         t = scenario.tdpa
         shared = SCHEMES[t.scheme].shared(t.own, n_dof)  # only the selected scheme's parameters
+        if scenario.teleop.enabled:  # the topology: a cloud and a slave station refuse each other
+            shared = {**shared, "topology": "teleop", "channel": scenario.teleop.channel}
         return cls(t.scheme, n_dof, int(round(scenario.scenario.ts_s * 1e6)),
                    _hash4(scenario.model_path().read_bytes()),
                    _hash4(json.dumps(shared, sort_keys=True).encode()))

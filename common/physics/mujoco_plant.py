@@ -163,6 +163,21 @@ class MujocoPlant:
                 "velocity_limited_steps": self.velocity_limited_steps, "limiter_energy_J": self.limiter_energy,
                 "limiter_energy_min_J": self.limiter_energy_min}
 
+    def push(self, tau_ext: np.ndarray) -> None:
+        """Apply the external joint torque ``tau_ext`` [N·m], shape (n,), from the next step on, until
+        changed: a hand on a master device (MuJoCo's ``qfrc_applied``)."""
+        self.data.qfrc_applied[:] = tau_ext
+
+    def interaction_torque(self) -> np.ndarray:
+        """The joint torque the arm applies to its environment through its contacts in the last step
+        [N·m], shape (n,): ``-J_cᵀ f_c`` over the contact rows only (joint limits are not interaction)."""
+        m, d = self.model, self.data
+        contact = d.efc_type >= int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
+        out = np.zeros(self.n)
+        if contact.any():
+            mujoco.mj_mulJacTVec(m, d, out, np.where(contact, d.efc_force, 0.0))
+        return -out
+
     def contact_force(self) -> float:
         """Normal force [N] on the tool body's colliding geoms in the last step (after ``apply``)."""
         m, d = self.model, self.data

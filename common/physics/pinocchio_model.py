@@ -34,3 +34,11 @@ class PinocchioModel:
         jac = pin.computeFrameJacobian(m, d, q, self.frame_id, pin.LOCAL_WORLD_ALIGNED)  # runs the FK too
         pose = pin.updateFramePlacement(m, d, self.frame_id)
         return pose.translation.copy(), pose.rotation.copy(), jac
+
+    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """The joint torque without gravity [N·m], shape (n,), that gives the acceleration ddq [rad/s²] at
+        q [rad] and dq [rad/s], shape (n,) each: ``M(q) ddq + C(q, dq) dq + D dq``, with the model's armature
+        in M and its viscous joint damping D (both read from the MJCF). Gravity is left out because the
+        plant compensates it, as the FR3's firmware does."""
+        m, d = self.model, self.data
+        return pin.rnea(m, d, q, dq, ddq) - pin.computeGeneralizedGravity(m, d, q) + m.damping * dq

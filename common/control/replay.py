@@ -1,0 +1,186 @@
+"""The slave's recording of its tele-operation and the autonomous replay of it (docs/SHARED_CONTROL.md).
+
+:class:`Recording` keeps q, dq and the interaction torque at every control period while the slave is
+tele-operated, and saves them as ``recording.npz``; an earlier run's file is loaded to replay what an
+expert did before. :class:`Replay` turns a recording into the tracker's target, one period at a time,
+starting where the slave is, so the tracking error is zero at the switch:
+
+* ``approach``: a quintic from the slave's position and velocity to the recording's first sample (its
+  position, velocity and acceleration), then the recording;
+* ``blend``: the recording plus the offset at the switch, blended out over ``blend_s``;
+* ``nearest``: the same from the recording's sample nearest the slave.
+
+The offset blended out is ``Δq σ(t) + Δv t σ(t)`` with σ the quintic profile from 1 to 0
+(common.control.trajectory.blend_weight): it meets the slave's position and velocity at the switch and
+leaves the recording's after ``blend_s``. A recording ends where the operator handed over, perhaps in
+motion: the target then comes to rest along a quintic over ``STOP_S`` and holds there.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from common.control.trajectory import Quintic, blend_weight
+from common.errors import ConfigError, EnvironmentFailure, LocalError
+
+RECORDING_FILE = "recording.npz"
+STOP_S = 0.5  # [s] a recording that ends in motion comes to rest over this long (a quintic), then holds
+_CHUNK = 4096  # rows a recording grows by
+
+
+class Recording:
+    """Rows of q [rad], dq [rad/s] and tau_int [N·m], each shape (rows, n), one per period ``ts_s`` [s]."""
+
+    def __init__(self, n: int, ts_s: float) -> None:
+        self.n = n
+        self.ts = ts_s
+        self.rows = 0
+        self._chunks: list[np.ndarray] = []  # each (_CHUNK, 3, n): q, dq, tau_int
+
+    def add(self, q: np.ndarray, dq: np.ndarray, tau_int: np.ndarray) -> None:
+        i = self.rows % _CHUNK
+        if i == 0:
+            self._chunks.append(np.empty((_CHUNK, 3, self.n)))
+        row = self._chunks[-1][i]
+        row[0], row[1], row[2] = q, dq, tau_int
+        self.rows += 1
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, dq, tau_int), each shape (rows, n), copies."""
+        if not self.rows:
+            empty = np.empty((0, self.n))
+            return empty, empty.copy(), empty.copy()
+        rows = np.concatenate(self._chunks)[: self.rows]
+        return rows[:, 0].copy(), rows[:, 1].copy(), rows[:, 2].copy()
+
+    def save(self, path: Path) -> Path:
+        """Write the recording to ``path`` (as it is named: an open file, so numpy adds no suffix)."""
+        q, dq, tau = self.arrays()
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with open(path, "wb") as f:
+                np.savez(f, q=q, dq=dq, tau_int=tau, ts_s=np.float64(self.ts))
+        except OSError as exc:
+            raise EnvironmentFailure(f"cannot write the recording {path}: {exc.strerror}") from None
+        return path
+
+    @classmethod
+    def load(cls, path: Path, n: int, ts_s: float) -> "Recording":
+        """The recording in ``path`` for a robot of ``n`` joints at period ``ts_s`` [s]; raises ConfigError
+        in one line when it is not one, is another robot's (n_dof), another period's, or empty."""
+        try:
+            data = np.load(path, allow_pickle=False)
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise ValueError("not an .npz archive")
+            with data:
+                q, dq, tau, ts = data["q"], data["dq"], data["tau_int"], float(data["ts_s"])
+        except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+            raise ConfigError(f"teleop.replay_file '{path}' is not a recording ({type(exc).__name__})") from None
+        if q.ndim != 2 or q.shape[1] != n or dq.shape != q.shape or tau.shape != q.shape:
+            raise ConfigError(f"teleop.replay_file '{path}' is a recording of a robot with "
+                              f"{q.shape[1] if q.ndim == 2 else '?'} joints; this robot has {n}")
+        if abs(ts - ts_s) > 1e-12:
+            raise ConfigError(f"teleop.replay_file '{path}' was recorded at ts = {ts} s; this run's is {ts_s} s")
+        if not len(q):
+            raise ConfigError(f"teleop.replay_file '{path}' holds no samples")
+        rec = cls(n, ts_s)
+        for row in zip(q, dq, tau):
+            rec.add(*row)
+        return rec
+
+
+def _smooth(x: np.ndarray, window: int) -> np.ndarray:
+    """A zero-phase moving average of ``window`` samples along axis 0, run forward and backward; the ends are
+    padded by odd reflection, which keeps their slope (held edges would bend a moving end)."""
+    if window <= 1 or len(x) < 2:
+        return x
+    kernel = np.ones(window) / window
+    pad = window // 2 + 1
+
+    def once(a: np.ndarray) -> np.ndarray:
+        padded = np.pad(a, ((pad, pad), (0, 0)), mode="reflect", reflect_type="odd")
+        out = np.stack([np.convolve(padded[:, j], kernel, mode="same") for j in range(a.shape[1])], axis=1)
+        return out[pad:-pad]
+
+    return once(once(x)[::-1])[::-1]
+
+
+class Replay:
+    """The target of the autonomous mode, from ``recording``, started at the slave's q0 [rad] and dq0
+    [rad/s], shape (n,) each: ``start`` one of approach, blend, nearest (module docstring). ``state`` is
+    ``approach``, ``replay`` or ``done``; :meth:`next` gives the next period's target."""
+
+    def __init__(self, recording: Recording, q0: np.ndarray, dq0: np.ndarray, *, start: str, approach_s: float,
+                 blend_s: float, smooth_s: float) -> None:
+        if not recording.rows:
+            raise LocalError("a replay needs a recording with samples")
+        ts = recording.ts
+        q, _, tau = recording.arrays()
+        q = _smooth(q, int(round(smooth_s / ts)))
+        dq = np.gradient(q, ts, axis=0) if len(q) > 1 else np.zeros_like(q)
+        self.ts = ts
+        self.start = start
+        self.j0 = 0
+        self._approach: Quintic | None = None
+        self._approach_steps = 0
+        self._offset = (np.zeros_like(q0), np.zeros_like(q0))
+        if start == "approach":
+            ddq1 = (dq[1] - dq[0]) / ts if len(q) > 1 else np.zeros_like(q0)
+            self._approach = Quintic(q0, q[0], approach_s, dq0=dq0, dq1=dq[0], ddq1=ddq1)
+            self._approach_steps = int(round(approach_s / ts))
+        elif start in ("blend", "nearest"):
+            if start == "nearest":
+                self.j0 = int(np.argmin(np.linalg.norm(q - q0, axis=1)))
+            self._offset = (q0 - q[self.j0], dq0 - dq[self.j0])
+        else:
+            raise LocalError(f"replay start '{start}' is none of approach, blend, nearest")
+        self.blend_s = blend_s
+        self.q, self.dq, self.tau = q, dq, tau
+        self._stop = Quintic(q[-1], q[-1] + dq[-1] * (STOP_S / 2), STOP_S, dq0=dq[-1])
+        self._end = len(q) + int(round(STOP_S / ts))  # the recording's index at which the target is at rest
+        self._blend_steps = int(round(blend_s / ts)) if start != "approach" else 0
+        self.k = 0  # periods since the start
+        self._zero = np.zeros_like(q0)
+
+    @property
+    def state(self) -> str:
+        if self.k < self._approach_steps:
+            return "approach"
+        j = self.j0 + self.k - self._approach_steps
+        return "replay" if j < self._end or j - self.j0 < self._blend_steps else "done"
+
+    def next(self, *, advance: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(q_ref [rad], dq_ref [rad/s], ddq_ref [rad/s²], the recorded interaction torque [N·m]), each
+        shape (n,), for this period; then one period on, unless ``advance`` is False (the target then
+        holds where it is, at rest: the replay waits). ``ddq_ref`` is the velocity's change over the
+        coming period, ``(dq_ref(k + 1) - dq_ref(k)) / ts``: the torque holds over that period, and
+        the acceleration at its start would leave a tracking lag of about ``ts`` times the jerk."""
+        k = self.k
+        q, dq, tau = self._at(k)
+        if not advance:
+            return q, self._zero, self._zero, tau
+        self.k += 1
+        return q, dq, (self._at(k + 1)[1] - dq) / self.ts, tau
+
+    def _at(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_ref, dq_ref, the recorded torque) at ``k`` periods from the start."""
+        zero = self._zero
+        if k < self._approach_steps:
+            q, dq, _ = self._approach.at(k * self.ts)
+            return q, dq, zero
+        j = self.j0 + k - self._approach_steps
+        if j < len(self.q):
+            q, dq, tau = self.q[j], self.dq[j], self.tau[j]
+        else:  # coming to rest after the recording
+            q, dq, _ = self._stop.at((j - len(self.q) + 1) * self.ts)
+            tau = zero
+        if self.start != "approach":
+            t = (j - self.j0) * self.ts
+            s, ds, _ = blend_weight(t, self.blend_s)
+            dq_off, dv = self._offset
+            q = q + dq_off * s + dv * (t * s)
+            dq = dq + dq_off * ds + dv * (s + t * ds)
+        return q, dq, tau

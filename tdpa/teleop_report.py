@@ -1,0 +1,138 @@
+"""The tele-operation figures of a run (docs/SUMMARIES.md, "Tele-operation"), from its log (both stations'
+fields, as lockstep writes them and the merge of a real run's two logs gives them) and the mode switches.
+
+* ``modes``: each switch, ``{mode, epoch, t_req, t_slave, t_ack, forced}`` [s] (None where it did not happen);
+* ``switch_error_rad``: per slave switch, the peak |q_ref - q_s| in the ``SWITCH_WINDOW_S`` after it, and
+  ``switch_error_max_rad``;
+* ``teleop_rms_rad``: |q_s - q_m(t - T1)| over the tele-operated cycles (the master as the slave received it),
+  and ``teleop_tracking_rms_rad``: the tracker's |q_ref - q_s| over them (its target the proxy);
+* ``autonomous_rms_rad``: |q_ref - q_s| over the cycles that replay the recording (the approach excluded);
+* ``master_follow_rms_rad``: |q_m - q_s(t - T2)| over the cycles the operator is in autonomous mode;
+* ``drift_after_rad``: |q_m - q_s(t - T2)| when the operator asks to take over after an autonomous phase,
+  at rest (the replay done);
+* ``pc_active_steps``: the steps each port's PC cut a wave, per mode;
+* ``passivity_ok``: ``E_obs`` never below ``-PASSIVITY_TOL_J``, checked at every step through both switches.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable
+
+import numpy as np
+
+from common.runtime.summary import PASSIVITY_TOL_J
+from common.wire.codec import REPLAY_STATES
+
+SWITCH_WINDOW_S = 0.5  # [s] after a switch in which its error is taken
+_REPLAYING = REPLAY_STATES.index("replay")
+
+
+def _norm(a: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("ij,ij->i", a, a))
+
+
+def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, Any]], ts_s: float) -> dict[str, Any]:
+    """The figures of the module docstring from the log's rows, a chunk at a time (lockstep's log through
+    common.runtime.runlog.chunks, a real run's through tdpa.merge.merged_chunks); ``modes``: the switches
+    (times [s] on the log's ``t``), ``ts_s`` [s] the period."""
+    sums = {"teleop": [0.0, 0], "autonomous": [0.0, 0], "follow": [0.0, 0]}
+    pc = {"master": {"teleop": 0, "autonomous": 0}, "slave": {"teleop": 0, "autonomous": 0}}
+    tracking = {"teleop": [0.0, 0]}
+    e_min, e_last, n_rows = np.inf, np.nan, 0
+    starts = [m["t_slave"] for m in modes if m["t_slave"] is not None]
+    peaks = [0.0] * len(starts)
+    backs = [m["t_req"] for m in modes if m["mode"] == "teleop" and m["t_req"] is not None]
+    drift = [np.nan] * len(backs)
+    for c in rows:
+        t = c["t"]
+        n_rows += len(t)
+        q_s = c["q_r"]
+        e_ref = _norm(c["q_ref"] - q_s)  # NaN where the joints are damped
+        tele = (c["mode_s"] == 0) & np.isfinite(c["q_mr"][:, 0])
+        _add(sums["teleop"], _norm(q_s - c["q_mr"])[tele])
+        _add(sums["autonomous"], e_ref[(c["mode_s"] == 1) & (c["replay"] == _REPLAYING)])
+        _add(tracking["teleop"], e_ref[(c["mode_s"] == 0) & np.isfinite(e_ref)])
+        follow = _norm(c["q_m"] - c["q_sr"])
+        _add(sums["follow"], follow[(c["mode_m"] == 1) & np.isfinite(follow)])
+        for name, mode_col, alpha in (("master", "mode_m", "alpha_m"), ("slave", "mode_s", "alpha_s")):
+            cut = c[alpha] > 0
+            pc[name]["teleop"] += int(np.count_nonzero(cut & (c[mode_col] == 0)))
+            pc[name]["autonomous"] += int(np.count_nonzero(cut & (c[mode_col] == 1)))
+        for i, t0 in enumerate(starts):
+            window = (t >= t0 - 1e-12) & (t < t0 + SWITCH_WINDOW_S) & np.isfinite(e_ref)
+            if window.any():
+                peaks[i] = max(peaks[i], float(e_ref[window].max()))
+        for i, t0 in enumerate(backs):
+            at = np.flatnonzero(np.abs(t - t0) < 0.5 * ts_s)
+            if at.size:
+                drift[i] = float(follow[at[0]])
+        e = c["E_obs"][np.isfinite(c["E_obs"])]
+        if e.size:
+            e_min, e_last = min(e_min, float(e.min())), float(e[-1])
+
+    def rms(key: str) -> float | None:
+        total, count = sums[key]
+        return float(np.sqrt(total / count)) if count else None
+
+    return {
+        "modes": modes,
+        "switch_error_rad": peaks,
+        "switch_error_max_rad": max(peaks, default=None),
+        "teleop_rms_rad": rms("teleop"),
+        "teleop_tracking_rms_rad": float(np.sqrt(tracking["teleop"][0] / tracking["teleop"][1]))
+        if tracking["teleop"][1] else None,
+        "autonomous_rms_rad": rms("autonomous"),
+        "master_follow_rms_rad": rms("follow"),
+        "drift_after_rad": drift,
+        "pc_active_steps": pc,
+        "E_obs_min_J": e_min if n_rows else None,
+        "E_obs_final_J": e_last,
+        "passivity_ok": bool(n_rows) and e_min >= -PASSIVITY_TOL_J,
+    }
+
+
+def _add(acc: list, values: np.ndarray) -> None:
+    acc[0] += float(values @ values)
+    acc[1] += int(values.size)
+
+
+def mode_switches(operator: list[dict[str, Any]], slave: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The ``modes`` list: each operator switch ``{mode, epoch, forced, t_req, t_ack}`` with the time ``t_slave``
+    of the slave's switch ``{transition, epoch, t}`` of the same epoch and mode (times [s] on one axis)."""
+    at_slave = {(s["epoch"], s["transition"].split("->")[1]): s["t"] for s in slave}
+    return [{"mode": o["mode"], "epoch": o["epoch"], "forced": o["forced"], "t_req": o["t_req"],
+             "t_slave": at_slave.get((o["epoch"], "A" if o["mode"] == "autonomous" else "T")), "t_ack": o["t_ack"]}
+            for o in operator]
+
+
+def lockstep_modes(requester, follower, ts_s: float) -> list[dict[str, Any]]:
+    """:func:`mode_switches` of a lockstep run, whose cores count the same cycles (``ts_s`` [s] each)."""
+    def t(cycle: int | None) -> float | None:
+        return None if cycle is None else cycle * ts_s
+
+    return mode_switches([{"mode": o.mode.value, "epoch": o.epoch, "forced": o.forced, "t_req": t(o.t_req),
+                           "t_ack": t(o.t_ack)} for o in requester.switches],
+                         [{"transition": s.transition.value, "epoch": s.epoch, "t": t(s.t)} for s in follower.switches])
+
+
+def real_run_modes(robot: dict[str, Any], operator: dict[str, Any], r_log: dict[str, np.ndarray],
+                   o_log: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """:func:`mode_switches` of a real run on the robot's time ``t`` [s]: the slave's switches from the robot
+    node's summary (its cycles, rows of its log), the operator's from the operator node's (its process cycles;
+    its log's rows start at its session's first cycle), placed by the host clock both logs stamp."""
+    r_clock, o_clock = r_log["t_clock"], o_log["t_clock"]
+    start = operator["session_start_cycle"]
+
+    def robot_t(cycle: int | None) -> float | None:
+        return float(r_log["t"][cycle]) if cycle is not None and 0 <= cycle < len(r_log["t"]) else None
+
+    def operator_t(cycle: int | None) -> float | None:
+        if cycle is None or start is None or not 0 <= cycle - start < len(o_clock) or not len(r_clock):
+            return None
+        return float(o_clock[cycle - start] - r_clock[0] + r_log["t"][0])
+
+    return mode_switches([{"mode": o["mode"], "epoch": o["epoch"], "forced": o["forced"],
+                           "t_req": operator_t(o["req_cycle"]), "t_ack": operator_t(o["ack_cycle"])}
+                          for o in operator["modes"]],
+                         [{"transition": s["transition"], "epoch": s["epoch"], "t": robot_t(s["cycle"])}
+                          for s in robot["modes"]])

@@ -1,0 +1,54 @@
+"""Tele-operation as processes (tdpa/launcher.py): the slave (robot node), the operator node and the shim on
+loopback, with mode requests through the operator's control socket (``tdpa operator switch``)."""
+
+from __future__ import annotations
+
+import subprocess
+import time
+
+import pytest
+
+from common.runtime.status import read_status
+from nodes import summary, tdpa
+
+
+@pytest.mark.realtime
+def test_operator_switch_during_a_run_switches_the_slave_and_back(tmp_path, free_base) -> None:
+    base = free_base()
+    control = f"127.0.0.1:{base + 5}"
+    run = subprocess.Popen(tdpa("run", "planar-teleop", "--duration", "7", "--base-port", str(base), "--quiet",
+                                "--netem", "delay 20ms loss 3%", "--set", "teleop.switch=[]", "--out", str(tmp_path)),
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    status = None
+    while time.monotonic() < deadline and run.poll() is None:  # until the operator is in session
+        status = read_status(tmp_path / "operator" / "status.json")
+        if status and status.get("state") == "active":
+            break
+        time.sleep(0.1)
+    assert status and status["state"] == "active", status
+
+    def switch(mode: str) -> dict:
+        res = subprocess.run(tdpa("operator", "switch", "--control", control, mode),
+                             capture_output=True, text=True, timeout=30)
+        assert res.returncode == 0, res.stderr
+        return res.stdout
+
+    assert "autonomous requested at epoch 1" in switch("autonomous")
+    assert "(asked already)" in switch("autonomous")  # the same request twice: one switch
+    time.sleep(2.0)
+    assert "teleop requested at epoch 2" in switch("teleop")
+    bad = subprocess.run(tdpa("operator", "switch", "--control", f"127.0.0.1:{base + 6}", "teleop", "--timeout", "0.2"),
+                         capture_output=True, text=True, timeout=30)
+    assert bad.returncode != 0 and bad.stderr.count("\n") == 1 and "no operator answered" in bad.stderr
+    out, err = run.communicate(timeout=90)
+    assert run.returncode == 0, err
+    robot, operator, merged = summary(tmp_path / "robot"), summary(tmp_path / "operator"), summary(tmp_path)
+    assert robot["ended"] == "duration" and robot["stable"] and robot["passivity_ok"] and operator["passivity_ok"]
+    # the switches with their cycles, at both nodes
+    assert [m["transition"] for m in robot["modes"]] == ["T->A", "A->T"]
+    assert [(m["mode"], m["epoch"]) for m in operator["modes"]] == [("autonomous", 1), ("teleop", 2)]
+    assert all(m["ack_cycle"] > m["req_cycle"] for m in operator["modes"]) and operator["control_requests"] == 3
+    assert merged["merged"] and merged["passivity_ok"]
+    assert [m["t_slave"] is not None and m["t_req"] < m["t_slave"] < m["t_ack"] for m in merged["modes"]] == [True] * 2
+    assert (tmp_path / "robot" / "recording.npz").is_file() and (tmp_path / "run.png").is_file()
