@@ -148,7 +148,7 @@ class OperatorCore:
         pkt = self.rx.take(inbox)
         if pkt is not None:
             if self.rx.peer_session != self.slave_session:
-                self._new_session()
+                settled = self._new_session()
             left = self.machine.fire(OperatorEvent.PACKET)
             if left is OperatorState.WAITING:
                 self.session_cycle = self.cycle
@@ -159,7 +159,7 @@ class OperatorCore:
             self.v_rx, self.q_sr, self.replay = pkt.v, pkt.q_s, pkt.replay
             if self.rx.acked:  # the slave's energy and ack belong to this session
                 self.port.receive_peer_energy(pkt.e_in)
-                settled = self._ack(pkt)
+                settled = self._ack(pkt) or settled
             self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
             self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
         elif self.machine.state is OperatorState.ACTIVE:
@@ -216,12 +216,21 @@ class OperatorCore:
             tau = self.b * (self.cfg.k_m * (self.q_sr - q) + (self.v_rx - dq))
         return tau, dq
 
-    def _new_session(self) -> None:
+    def _new_session(self) -> OperatorSwitch | None:
+        """A slave session we were not in: the energies and the mode protocol restart, in tele-operation.
+        Returns the forced switch to tele-operation when the operator was in or asking for autonomous mode
+        (the carrier then gives the device back to the hand), else None."""
         if self.slave_session:
             self.events.append({"event": "new session", "cycle": self.cycle,
                                 "slave_session": f"{self.rx.peer_session:016x}"})
         self.slave_session = self.rx.peer_session
         self.port.new_session()
+        was = self.requester.mode_req is Mode.AUTONOMOUS or self.requester.active is Mode.AUTONOMOUS
         self.requester.new_session()
         if self.cfg.position_channel == "role":
             self.channel.target = 0.0
+        if not was:
+            return None
+        switch = OperatorSwitch(Mode.TELEOP, 0, None, self.cycle, forced=True)
+        self.requester.switches.append(switch)
+        return switch

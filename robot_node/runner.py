@@ -10,7 +10,8 @@ the rest of the run (local damping, ``stable: false``).
 
 In a tele-operation scenario (``teleop.enabled``) the node is the slave station (robot_node/slave.py): the
 operator node takes the cloud's place, the log has the tele-operation schema, and the recording of each
-tele-operation is saved as ``out/recording.npz`` when the slave switches to autonomous mode, and at the end.
+tele-operation streams to ``out/recording.part/log/`` as the log does and is saved as ``out/recording.npz``
+when the slave switches to autonomous mode, and at the end.
 """
 
 from __future__ import annotations
@@ -26,15 +27,14 @@ from common.wire.envelope import Security, new_session_id
 from common.runtime.histogram import Histogram
 from common.runtime.node_report import (LogWarning, SuccessRate, begin_loop, identity, log_figures, packets,
                                          robot_figures, rtt_ms, tell_mismatch)
-from common.runtime.records import PlantRecord
+from common.runtime.records import FIELDS, TELEOP_FIELDS, PlantRecord
 from common.runtime.realtime import leave_loop
-from common.runtime.recorder import LogOptions
+from common.runtime.recorder import LogOptions, Recorder
 from common.runtime.scheduler import FixedRateScheduler
 from common.runtime.status import STATUS_NAME, StatusFile, share
 from common.wire.udp_endpoint import UdpEndpoint
 from common.control.mode import Transition
-from common.control.replay import RECORDING_FILE
-from common.runtime.records import FIELDS, TELEOP_FIELDS
+from common.control.replay import RECORDING_FIELDS, RECORDING_FILE, RECORDING_PART
 from robot_node.core import RobotCore
 from robot_node.slave import SlaveCore
 from common.physics.mujoco_plant import MujocoPlant
@@ -84,6 +84,9 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     recorder, live, realtime = begin_loop(out, plant.n, ident, sched, rt_priority, cpu, log,
                                           TELEOP_FIELDS if teleop else FIELDS)
     tau_int = np.zeros(plant.n)  # the arm's interaction torque of the last step [N·m]
+    # the current tele-operation's recording, streamed as the log is (a kill -9 loses at most a chunk)
+    part_log = LogOptions(chunk_rows=log.chunk_rows)  # every row, whatever --log-every keeps of the log
+    part = Recorder(plant.n, folder=out / RECORDING_PART, options=part_log, fields=RECORDING_FIELDS) if teleop else None
     log_warning = LogWarning("robot")
     told = False  # what differs from a misconfigured peer, said once on stderr
     t0 = None
@@ -139,6 +142,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             x_r = plant.tool  # at q_r,k, before the step
             plant.apply(tau)
             if teleop:
+                if core.recorded:
+                    part.row((now - t0) * 1e-9, now * 1e-9, q=q, dq=dq, tau_int=step.record.tau_int)
                 tau_int = plant.interaction_torque()
             recorder.row((now - t0) * 1e-9, now * 1e-9, PlantRecord(q, dq, tau, x_r, plant.contact_force()),
                          step.record)
@@ -152,8 +157,13 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             recorder.due()  # in the slack before the next deadline
             log_warning.check(recorder)
             told = tell_mismatch("robot", core.rx, told)
-            if teleop and step.transition is Transition.T_TO_A and core.replayed is not None:
-                core.replayed.save(out / RECORDING_FILE)  # the tele-operation just ended, in the slack
+            if teleop:
+                part.due()
+                if step.transition is Transition.T_TO_A and core.replayed is not None:
+                    core.replayed.save(out / RECORDING_FILE)  # the tele-operation just ended, in the slack
+                elif step.transition is Transition.A_TO_T:  # a new tele-operation: a new recording
+                    part.close()
+                    part = Recorder(plant.n, folder=out / RECORDING_PART, options=part_log, fields=RECORDING_FIELDS)
             if status.due(now):  # once a second of the host clock, in the slack too
                 status.write(now, _status(status, core, x_r, (now - t0) * 1e-9, recent, k))
                 recent.clear()
@@ -164,6 +174,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         endpoint.close()
         status.close()
         recorder.close()
+        if part is not None:
+            part.close()
     if teleop and core.saved.rows:
         core.saved.save(out / RECORDING_FILE)
     final = summary(end_reason)

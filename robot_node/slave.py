@@ -17,7 +17,10 @@ Per step:
    motion to the master. Nothing is reset at a switch.
 3. The tracker (a plugin, common/control/tracker.py) drives the arm: to the proxy in tele-operation, to
    the replay (common/control/replay.py) in autonomous mode. The coupling's reaction never reaches the
-   arm; the channel sees it.
+   arm; the channel sees it. Both hand-overs are bumpless: the replay starts at the arm (its start modes),
+   and at the switch back the target starts at the replay's last one and blends into the proxy over
+   ``replay_blend_s``. The proxy is not reset there: the coupling keeps it at the arm in autonomous mode,
+   and a reset would release the coupling's load at once.
 4. While tele-operated, the arm's q, dq and interaction torque are recorded; the recording of the last
    tele-operation is what a T->A switch replays (or ``teleop.replay_file``'s); :attr:`SlaveCore.saved` is the
    one a run saves as ``recording.npz``: the last one replayed, else the current one.
@@ -39,7 +42,7 @@ import numpy as np
 
 from common.channel.wave_port import WavePort
 from common.config.scenario import Scenario
-from common.control.trajectory import Ramp
+from common.control.trajectory import Ramp, blended_offset
 from common.control.mode import MODE_CODE, MODES_BY_CODE, LinkAction, Mode, ModeFollower, Transition
 from common.control.replay import Recording, Replay
 from common.control.tracker import TRACKERS, Tracker
@@ -102,6 +105,9 @@ class SlaveCore:
         self.recording = Recording(n_dof, ts_s)  # of the current tele-operation
         self.replayed: Recording | None = None  # the recording the last T->A switch replayed
         self.replay: Replay | None = None
+        self.recorded = False  # this step's sample went into the recording
+        self._dq_ref = np.zeros(n_dof)  # the replay's last target velocity [rad/s]
+        self._handover: tuple[np.ndarray, np.ndarray, int] | None = None  # (Δq, Δv, cycle) at an A->T switch
         self.operator_session = 0
         self.cycle = 0
         self.session_cycle = -1
@@ -201,7 +207,8 @@ class SlaveCore:
             self.p, self.dp = q.copy(), np.zeros(self.n)
             self.v = dq if self.raw and linked else self._silent
         tau = self._control(q, dq, linked)
-        if self.mode is Mode.TELEOP and linked:
+        self.recorded = self.mode is Mode.TELEOP and linked
+        if self.recorded:
             self.recording.add(q, dq, tau_int)
         self.tau_int = tau_int
         replay = REPLAY_STATES.index(self.replay.state) if self.replay is not None else 0
@@ -248,15 +255,23 @@ class SlaveCore:
         zero = self._silent
         if self.mode is Mode.AUTONOMOUS and self.replay is not None and self.link_action is not LinkAction.DAMP:
             q_ref, dq_ref, ddq_ref, tau_rec = self.replay.next(advance=self.link_action is not LinkAction.HOLD)
-            self.q_ref = q_ref
+            self.q_ref, self._dq_ref = q_ref, dq_ref
             tau = self.tracker.compute(q, dq, q_ref, dq_ref, ddq_ref)
             return tau + tau_rec if self.cfg.replay_torque == "feedforward" else tau
         if self.mode is Mode.TELEOP and linked:
             if self.raw:
                 self.q_ref = self.q_mr
                 return self.tracker.compute(q, dq, self.q_mr, self.u_rx, zero)
-            self.q_ref = self.p
-            return self.tracker.compute(q, dq, self.p, self.dp, zero)
+            target, rate = self.p, self.dp
+            if self._handover is not None:  # from the replay's last target into the proxy
+                t = (self.cycle - self._handover[2]) * self.ts
+                if t >= self.cfg.replay_blend_s:
+                    self._handover = None
+                else:
+                    off_q, off_dq = blended_offset(self._handover[0], self._handover[1], t, self.cfg.replay_blend_s)
+                    target, rate = target + off_q, rate + off_dq
+            self.q_ref = target
+            return self.tracker.compute(q, dq, target, rate, zero)
         self.q_ref = np.full(self.n, np.nan)
         return -self.safe_damping * dq
 
@@ -280,7 +295,11 @@ class SlaveCore:
             if role:
                 self.channel.target = 0.0
         else:
-            self.p, self.dp = q.copy(), np.zeros(self.n)
+            # Bumpless: the tracker's target starts where the replay's was and blends into the proxy over
+            # replay_blend_s. The proxy is not reset: its coupling ties it to the arm in autonomous mode too,
+            # and a reset would release the coupling's load at once (the proxy jumps, the arm follows).
+            if self.replay is not None and np.isfinite(self.q_ref[0]) and not self.raw:
+                self._handover = (self.q_ref - self.p, self._dq_ref - self.dp, self.cycle)
             self.replay = None
             self.recording = Recording(self.n, self.ts)  # a new tele-operation, a new recording
             if role:

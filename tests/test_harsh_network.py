@@ -25,7 +25,7 @@ def _check(figures: dict) -> None:
     assert 0.0 <= figures["energy_obs_max_J"] < ENERGY_BOUND_J
 
 
-@pytest.mark.parametrize("variant", ["baseline", "modified"])
+@pytest.mark.parametrize("variant", [pytest.param("baseline", marks=pytest.mark.slow), "modified"])  # (4 min budget)
 @pytest.mark.parametrize("case", list(HARSH))
 def test_lockstep(case: str, variant: str) -> None:
     spec = HARSH[case]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import time
 
+import numpy as np
 import pytest
 
 from common.runtime.status import read_status
@@ -51,4 +52,10 @@ def test_operator_switch_during_a_run_switches_the_slave_and_back(tmp_path, free
     assert all(m["ack_cycle"] > m["req_cycle"] for m in operator["modes"]) and operator["control_requests"] == 3
     assert merged["merged"] and merged["passivity_ok"]
     assert [m["t_slave"] is not None and m["t_req"] < m["t_slave"] < m["t_ack"] for m in merged["modes"]] == [True] * 2
-    assert (tmp_path / "robot" / "recording.npz").is_file() and (tmp_path / "run.png").is_file()
+    assert (tmp_path / "run.png").is_file()
+    # the replayed recording on disk; the tele-operation after it streamed, every row
+    with np.load(tmp_path / "robot" / "recording.npz") as rec:
+        assert len(rec["q"]) == robot["recording_rows"] > 0
+    part = tmp_path / "robot" / "recording.part" / "log"
+    t, q = np.load(part / "t.npy"), np.load(part / "q.npy")
+    assert len(t) > 100 and np.all(np.diff(t) > 0) and q.shape == (len(t), 2)

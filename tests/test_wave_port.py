@@ -106,7 +106,7 @@ def _preset(scenario: str, preset: str, variant: str, seconds: float, seed: int 
         f"scenario.evaluation_start_s={min(5.0, seconds / 2)}"])
 
 
-@pytest.mark.parametrize("variant", ["baseline", "modified"])
+@pytest.mark.parametrize("variant", [pytest.param("baseline", marks=pytest.mark.slow), "modified"])  # (4 min budget)
 @pytest.mark.parametrize("preset", PRESETS)
 @pytest.mark.parametrize("scenario", ["planar-fig5", "fr3-circle"])
 def test_stable_and_passive_under_every_preset(scenario: str, preset: str, variant: str) -> None:
@@ -114,7 +114,8 @@ def test_stable_and_passive_under_every_preset(scenario: str, preset: str, varia
     assert s["stable"] and s["passivity_ok"] and s["finite"] and s["energy_obs_min_J"] >= -1e-9
 
 
-@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("preset", [pytest.param(p, marks=pytest.mark.slow) if p != "sharp-1500±1100ms" else p
+                                    for p in PRESETS])  # the sharp delay's in make test, the two sines in test-all
 def test_without_its_pc_the_wave_scheme_is_not_passive_under_a_varying_delay(preset: str) -> None:
     # seed 1: under the sharp delay seed 0 happens to stay passive overall (docs/EXPERIMENTS.md, "Energy against wave")
     s = simulate(_preset("planar-fig5", preset, "no-tdpa", 30.0, seed=1)).summary

@@ -23,10 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
-from common.control.trajectory import Quintic, blend_weight
+from common.control.trajectory import Quintic, blended_offset
 from common.errors import ConfigError, EnvironmentFailure, LocalError
 
 RECORDING_FILE = "recording.npz"
+RECORDING_PART = "recording.part"  # a real run's current recording, streamed as the log is (robot_node/runner.py)
+RECORDING_FIELDS = {"t": (), "t_clock": (), "q": ("n",), "dq": ("n",), "tau_int": ("n",)}  # its columns
 STOP_S = 0.5  # [s] a recording that ends in motion comes to rest over this long (a quintic), then holds
 _CHUNK = 4096  # rows a recording grows by
 
@@ -178,9 +180,6 @@ class Replay:
             q, dq, _ = self._stop.at((j - len(self.q) + 1) * self.ts)
             tau = zero
         if self.start != "approach":
-            t = (j - self.j0) * self.ts
-            s, ds, _ = blend_weight(t, self.blend_s)
-            dq_off, dv = self._offset
-            q = q + dq_off * s + dv * (t * s)
-            dq = dq + dq_off * ds + dv * (s + t * ds)
+            off_q, off_dq = blended_offset(*self._offset, (j - self.j0) * self.ts, self.blend_s)
+            q, dq = q + off_q, dq + off_dq
         return q, dq, tau

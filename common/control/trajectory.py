@@ -73,6 +73,16 @@ def blend_weight(t_s: float | np.ndarray, duration_s: float
     return sigma, d_sigma, dd_sigma
 
 
+def blended_offset(dq0: np.ndarray, dv0: np.ndarray, t_s: float, duration_s: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """An offset blended out: ``Δq σ(t) + Δv t σ(t)`` with σ the :func:`blend_weight` profile over
+    ``duration_s`` [s], and its rate, at ``t_s`` [s]: (offset [rad], its rate [rad/s]), shape of ``dq0``
+    [rad] and ``dv0`` [rad/s] each. It is Δq with rate Δv at t = 0 and nothing after ``duration_s``: added to
+    a target, it starts the target at a given position and velocity and leaves it to itself."""
+    s, ds, _ = blend_weight(t_s, duration_s)
+    return dq0 * s + dv0 * (t_s * s), dq0 * ds + dv0 * (s + t_s * ds)
+
+
 class Ramp:
     """A weight in [0, 1] moving linearly to its target over ``ramp_s`` [s] (0: at once), stepped per period
     ``ts_s`` [s]: a position channel turning on or off at a mode switch."""
