@@ -17,7 +17,7 @@ from nodes import summary, tdpa
 def test_operator_switch_during_a_run_switches_the_slave_and_back(tmp_path, free_base) -> None:
     base = free_base()
     control = f"127.0.0.1:{base + 5}"
-    run = subprocess.Popen(tdpa("run", "planar-teleop", "--duration", "7", "--base-port", str(base), "--quiet",
+    run = subprocess.Popen(tdpa("run", "planar-teleop", "--duration", "5", "--base-port", str(base), "--quiet",
                                 "--netem", "delay 20ms loss 3%", "--set", "teleop.switch=[]", "--out", str(tmp_path)),
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
@@ -37,7 +37,7 @@ def test_operator_switch_during_a_run_switches_the_slave_and_back(tmp_path, free
 
     assert "autonomous requested at epoch 1" in switch("autonomous")
     assert "(asked already)" in switch("autonomous")  # the same request twice: one switch
-    time.sleep(2.0)
+    time.sleep(1.5)
     assert "teleop requested at epoch 2" in switch("teleop")
     bad = subprocess.run(tdpa("operator", "switch", "--control", f"127.0.0.1:{base + 6}", "teleop", "--timeout", "0.2"),
                          capture_output=True, text=True, timeout=30)
