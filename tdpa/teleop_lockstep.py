@@ -1,7 +1,9 @@
 """The lockstep simulator of the tele-operation topology (docs/SHARED_CONTROL.md): the operator station (master
 device, human, operator core) and the slave station (arm, slave core) stepped on virtual time through
 virtual channels carrying the encoded bytes, as tdpa/lockstep.py does for the cloud topology.
-Deterministic for a given seed. ``up`` carries slave -> operator, ``down`` operator -> slave.
+Deterministic for a given seed. ``up`` carries slave -> operator, ``down`` operator -> slave. The operator
+station's time (the human's script, the scripted requests) counts from its session's start, the first
+slave packet, as in the operator node; the summary's times are the simulation's.
 """
 
 from __future__ import annotations
@@ -85,7 +87,9 @@ def simulate_teleop(scenario: Scenario, *, up: LinkModel | None = None, down: Li
             up_ch.send(now, data)
         if slave.session_cycle >= 0:
             success.add(ss.fresh)
-        st = station.step(t, now, up_ch.receive(now))
+        # the station's time counts from its session's start, as the operator node's does (operator_node/runner.py)
+        start = station.core.session_cycle
+        st = station.step((k - start) * ts if start >= 0 else 0.0, now, up_ch.receive(now))
         for data in st.outbox:
             down_ch.send(now, data)
         x = plant.tool if record else None

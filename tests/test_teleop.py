@@ -17,8 +17,9 @@ from netem.delay import Delay
 from tdpa.lockstep import simulate
 
 # planar-teleop made short: a move out and back recorded, autonomous at 3.2 s (the approach, then the 3.2 s of
-# recording), tele-operation again at 7.8 s, once the replay is done
-SHORT = ["scenario.duration_s=8.6", 'teleop.switch=[{t = 3.2, mode = "autonomous"}, {t = 7.8, mode = "teleop"}]',
+# recording and the stop), tele-operation again at 8.4 s, once the replay is done (the operator's clock starts
+# at its session, a delay after the simulation's)
+SHORT = ["scenario.duration_s=9.2", 'teleop.switch=[{t = 3.2, mode = "autonomous"}, {t = 8.4, mode = "teleop"}]',
          'teleop.human.script=[{t = 0.3, kind = "move", q = [0.85, -1.45], duration_s = 1.2}, '
          '{t = 1.7, kind = "move", q = [0.6, -1.2], duration_s = 1.2}]']
 
@@ -96,7 +97,7 @@ def test_a_request_during_a_blackout_is_kept_and_acted_on_when_the_link_returns(
     assert s["stable"] and s["passivity_ok"]
     assert slave.safe_mode_summary()["entered"] == 1  # the slave saw the link go
     auto = s["modes"][0]
-    assert auto["t_req"] == pytest.approx(3.2) and 4.5 < auto["t_slave"] < 4.6 and auto["t_ack"] is not None
+    assert 3.2 < auto["t_req"] < 3.3 and 4.5 < auto["t_slave"] < 4.6 and auto["t_ack"] is not None
     assert [sw.transition.value for sw in slave.follower.switches] == ["T->A"]
 
 
