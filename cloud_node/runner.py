@@ -22,6 +22,7 @@ from typing import Callable
 
 from cloud_node.core import CloudCore
 from common.config.scenario import Scenario
+from common.errors import ConfigError
 from common.wire.envelope import Security, new_session_id
 from common.runtime.histogram import Histogram
 from common.runtime.node_report import LogWarning, begin_loop, cloud_figures, identity, log_figures, packets, rtt_ms, tell_mismatch
@@ -75,6 +76,9 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     SCHED_OTHER); cpu: pin to this CPU; log: how the log is kept (every N-th session cycle, the chunk,
     a size limit past which logging stops, never control).
     """
+    if scenario.teleop.enabled:
+        raise ConfigError(f"scenario '{scenario.scenario.name}' is a tele-operation (teleop.enabled): its robot's "
+                          "peer is an operator node (tdpa operator run), not a cloud")
     session_id = new_session_id()
     core = CloudCore.from_scenario(scenario, security, session_id)
     ts_ns = int(round(scenario.scenario.ts_s * 1e9))

@@ -102,7 +102,6 @@ class OperatorCore:
         self.cycle = 0
         self.session_cycle = -1
         self.since_fresh = 0
-        self.fresh_cycles = 0
         self.events: list[dict] = []
         self.seq = 0
         self.echo_seq = -1
@@ -110,7 +109,6 @@ class OperatorCore:
         self.rtt_ns = -1
         self.v_rx = np.zeros(n_dof)  # the newest slave wave (raw: dq_s) and position
         self.q_sr = np.full(n_dof, np.nan)
-        self.replay = 0  # the slave's replay state (common.wire.codec.REPLAY_STATES)
         self.tau = np.zeros(n_dof)
         self.bad_acks = 0  # slave acks of an epoch this operator never sent, dropped
         self._silent = np.zeros(n_dof)
@@ -155,8 +153,7 @@ class OperatorCore:
             elif left is OperatorState.LOST:
                 self.events.append({"event": "link back", "cycle": self.cycle})
             self.since_fresh = 0
-            self.fresh_cycles += 1
-            self.v_rx, self.q_sr, self.replay = pkt.v, pkt.q_s, pkt.replay
+            self.v_rx, self.q_sr = pkt.v, pkt.q_s
             if self.rx.acked:  # the slave's energy and ack belong to this session
                 self.port.receive_peer_energy(pkt.e_in)
                 settled = self._ack(pkt) or settled
@@ -217,14 +214,17 @@ class OperatorCore:
         return tau, dq
 
     def _new_session(self) -> OperatorSwitch | None:
-        """A slave session we were not in: the energies and the mode protocol restart, in tele-operation.
-        Returns the forced switch to tele-operation when the operator was in or asking for autonomous mode
-        (the carrier then gives the device back to the hand), else None."""
-        if self.slave_session:
+        """A slave session we were not in: the energies restart, and after an earlier session the mode
+        protocol too, in tele-operation. Returns the forced switch to tele-operation when the operator was
+        in or asking for autonomous mode (the carrier then gives the device back to the hand), else None."""
+        first = not self.slave_session
+        if not first:
             self.events.append({"event": "new session", "cycle": self.cycle,
                                 "slave_session": f"{self.rx.peer_session:016x}"})
         self.slave_session = self.rx.peer_session
         self.port.new_session()
+        if first:  # a request made before any slave answered stands: the first slave acts on it
+            return None
         was = self.requester.mode_req is Mode.AUTONOMOUS or self.requester.active is Mode.AUTONOMOUS
         self.requester.new_session()
         if self.cfg.position_channel == "role":

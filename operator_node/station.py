@@ -35,7 +35,8 @@ class OperatorStation:
 
     def __init__(self, scenario: Scenario, security: Security, session: int, n_dof: int | None = None) -> None:
         t = scenario.teleop
-        self.plant = MujocoPlant(scenario.master_path(), scenario.robot.site, keyframe=t.master_keyframe)
+        self.plant = MujocoPlant(scenario.master_path(), scenario.robot.site, keyframe=t.master_keyframe,
+                                 keyframe_key="teleop.master_keyframe")
         if n_dof is not None and self.plant.n != n_dof:
             raise ConfigError(f"teleop.master_model has {self.plant.n} joints, the slave {n_dof}")
         n_dof = self.plant.n

@@ -43,7 +43,7 @@ import numpy as np
 from common.channel.wave_port import WavePort
 from common.config.scenario import Scenario
 from common.control.trajectory import Ramp, blended_offset
-from common.control.mode import MODE_CODE, MODES_BY_CODE, LinkAction, Mode, ModeFollower, Transition
+from common.control.mode import MODE_CODE, MODES_BY_CODE, LinkAction, Mode, ModeFollower, SlaveSwitch, Transition
 from common.control.replay import Recording, Replay
 from common.control.tracker import TRACKERS, Tracker
 from common.errors import ConfigError
@@ -175,7 +175,7 @@ class SlaveCore:
         if pkt is not None:
             new = self.rx.peer_session != self.operator_session
             if new:
-                self._new_session(q)
+                transition = self._new_session(q)
             left = self.machine.fire(RobotEvent.COMMAND)
             if left is RobotState.WAITING:
                 self.session_cycle = self.cycle
@@ -282,7 +282,7 @@ class SlaveCore:
         role = self.cfg.position_channel == "role"
         if transition is Transition.T_TO_A:
             source = self.replay_file or self.recording
-            if source is self.recording:
+            if source is self.recording and source.rows:
                 self.replayed = self.recording
             if source.rows:
                 self.replay = Replay(source, q, dq, start=self.cfg.replay_start, approach_s=self.cfg.replay_approach_s,
@@ -308,8 +308,9 @@ class SlaveCore:
         self.events.append({"event": transition.value, "cycle": self.cycle, "epoch": self.follower.epoch_active})
         return transition
 
-    def _new_session(self, q: np.ndarray) -> None:
-        """An operator session we were not in: the energies restart, the mode goes back to tele-operation."""
+    def _new_session(self, q: np.ndarray) -> Transition | None:
+        """An operator session we were not in: the energies restart, the mode goes back to tele-operation
+        (A->T, returned and recorded as a forced switch, when the slave was autonomous)."""
         if self.operator_session:
             self.events.append({"event": "new session", "cycle": self.cycle,
                                 "operator_session": f"{self.rx.peer_session:016x}"})
@@ -317,9 +318,11 @@ class SlaveCore:
         self.port.new_session()
         was = self.follower.mode_active
         self.follower.new_session()
-        if was is Mode.AUTONOMOUS:
-            self._switch(Transition.A_TO_T, q, np.zeros(self.n))
         self.tracker.reset()
+        if was is not Mode.AUTONOMOUS:
+            return None
+        self.follower.switches.append(SlaveSwitch(Transition.A_TO_T, 0, self.cycle, True))
+        return self._switch(Transition.A_TO_T, q, np.zeros(self.n))
 
     def safe_mode_summary(self) -> dict:
         """``safe_mode`` figures, as the robot core's (the mode changes are the summary's ``modes``)."""

@@ -9,7 +9,7 @@ import click
 
 from common.config.tdpa import VARIANTS
 from common.config.load import load_scenario, preset_names
-from common.errors import ConfigError, EnvironmentFailure, TdpaError
+from common.errors import ConfigError, EnvironmentFailure, RemoteError, TdpaError
 
 
 class _Group(click.Group):
@@ -478,6 +478,9 @@ def operator_switch(control: str, timeout: float, mode: str) -> None:
     reply = control_request(control, mode.encode(), timeout_s=timeout, who="operator")
     if not reply.get("ok"):
         raise ConfigError(f"the operator refused: {reply.get('error')}")
+    kinds = {"epoch": int, "t_s": (int, float), "cycle": int, "new": bool, "acked_mode": str}
+    if any(not isinstance(reply.get(k), t) for k, t in kinds.items()):
+        raise RemoteError(f"what answered on {control} is not an operator node (its reply lacks {', '.join(kinds)})")
     click.echo(f"operator: {mode} requested at epoch {reply['epoch']}, t = {reply['t_s']:.3f} s "
                f"(cycle {reply['cycle']}){'' if reply['new'] else ' (asked already)'}; the slave acknowledged "
                f"{reply['acked_mode']} so far")

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
+
 from common.config.netem import LinkSection
 from common.config.load import load_scenario
 from common.errors import ConfigError
@@ -122,7 +124,7 @@ def _teleop_row(s: dict[str, Any], spec: RunSpec, sc) -> dict[str, Any]:
                requests=sum(m["t_req"] is not None for m in modes), slave_switches=sum(m["t_slave"] is not None
                                                                                      for m in modes),
                acks=sum(m["t_ack"] is not None for m in modes),
-               drift_after_rad=max(s["drift_after_rad"], default=None),
+               drift_after_rad=float(np.nanmax(s["drift_after_rad"])) if s["drift_after_rad"] else None,
                **{f"pc_{who}_{mode}": pc[who][mode] for who in ("master", "slave") for mode in ("teleop", "autonomous")})
     return row
 

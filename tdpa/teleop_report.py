@@ -8,8 +8,8 @@ fields, as lockstep writes them and the merge of a real run's two logs gives the
   and ``teleop_tracking_rms_rad``: the tracker's |q_ref - q_s| over them (its target the proxy);
 * ``autonomous_rms_rad``: |q_ref - q_s| over the cycles that replay the recording (the approach excluded);
 * ``master_follow_rms_rad``: |q_m - q_s(t - T2)| over the cycles the operator is in autonomous mode;
-* ``drift_after_rad``: |q_m - q_s(t - T2)| when the operator asks to take over after an autonomous phase,
-  at rest (the replay done);
+* ``drift_after_rad``: |q_m - q_s(t - T2)| when the operator asks to take over after an autonomous phase
+  (at rest if the replay is done by then: the presets ask after it);
 * ``pc_active_steps``: the steps each port's PC cut a wave, per mode;
 * ``passivity_ok``: ``E_obs`` never below ``-PASSIVITY_TOL_J``, checked at every step through both switches.
 """
@@ -63,9 +63,10 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
             if window.any():
                 peaks[i] = max(peaks[i], float(e_ref[window].max()))
         for i, t0 in enumerate(backs):
-            at = np.flatnonzero(np.abs(t - t0) < 0.5 * ts_s)
-            if at.size:
-                drift[i] = float(follow[at[0]])
+            if np.isnan(drift[i]) and len(t) and t[0] - 0.5 * ts_s <= t0 <= t[-1] + 0.5 * ts_s:
+                j = int(np.clip(np.searchsorted(t, t0), 1, len(t) - 1)) if len(t) > 1 else 0
+                j = j - 1 if len(t) > 1 and abs(t[j - 1] - t0) <= abs(t[j] - t0) else j  # the nearest row
+                drift[i] = float(follow[j])
         e = c["E_obs"][np.isfinite(c["E_obs"])]
         if e.size:
             e_min, e_last = min(e_min, float(e.min())), float(e[-1])
@@ -118,18 +119,22 @@ def lockstep_modes(requester, follower, ts_s: float) -> list[dict[str, Any]]:
 def real_run_modes(robot: dict[str, Any], operator: dict[str, Any], r_log: dict[str, np.ndarray],
                    o_log: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """:func:`mode_switches` of a real run on the robot's time ``t`` [s]: the slave's switches from the robot
-    node's summary (its cycles, rows of its log), the operator's from the operator node's (its process cycles;
-    its log's rows start at its session's first cycle), placed by the host clock both logs stamp."""
+    node's summary (its cycles; its log keeps every ``log.every_cycles``-th from its first), the operator's from
+    the operator node's (its process cycles; its log's rows start at its session's first cycle), placed by the
+    host clock both logs stamp (to the nearest logged row)."""
     r_clock, o_clock = r_log["t_clock"], o_log["t_clock"]
     start = operator["session_start_cycle"]
+    r_every, o_every = robot["log"]["every_cycles"], operator["log"]["every_cycles"]  # --log-every
 
     def robot_t(cycle: int | None) -> float | None:
-        return float(r_log["t"][cycle]) if cycle is not None and 0 <= cycle < len(r_log["t"]) else None
+        row = None if cycle is None else cycle // r_every
+        return float(r_log["t"][row]) if row is not None and 0 <= row < len(r_log["t"]) else None
 
     def operator_t(cycle: int | None) -> float | None:
-        if cycle is None or start is None or not 0 <= cycle - start < len(o_clock) or not len(r_clock):
+        row = None if cycle is None or start is None else (cycle - start) // o_every
+        if row is None or not 0 <= row < len(o_clock) or not len(r_clock):
             return None
-        return float(o_clock[cycle - start] - r_clock[0] + r_log["t"][0])
+        return float(o_clock[row] - r_clock[0] + r_log["t"][0])
 
     return mode_switches([{"mode": o["mode"], "epoch": o["epoch"], "forced": o["forced"],
                            "t_req": operator_t(o["req_cycle"]), "t_ack": operator_t(o["ack_cycle"])}

@@ -43,7 +43,8 @@ def test_lockstep(case: str, variant: str) -> None:
         assert p["duplicated"] - p["in_flight"] <= p["replayed"] <= p["duplicated"]
 
 
-@pytest.mark.parametrize("seed", [2, 17, 21])
+# 17 and 21 stand for the two safeguards in make test; 2, a second seed of the w_max bound, in test-all (4 min budget)
+@pytest.mark.parametrize("seed", [pytest.param(2, marks=pytest.mark.slow), 17, 21])
 def test_lockstep_sharp_over_seeds(seed: int) -> None:
     """Seeds whose sharp walk tripped the 10 rad/s joint-speed guard, passive throughout, before the
     robot's observer booked the torque limits (17: a wrist command of 42 N·m booked, 12 applied) and

@@ -55,3 +55,33 @@ def test_a_slave_that_restarts_in_autonomous_mode_gives_the_operator_back_tele_o
     assert core.requester.switches[-1].forced and core.requester.switches[-1].mode is Mode.TELEOP
     assert station.human.holding  # the hand took the device back
     assert [e["event"] for e in core.events] == ["new session"]
+
+
+def test_a_request_before_the_first_slave_packet_stands() -> None:
+    sc = load_scenario("planar-teleop", overrides=["teleop.switch=[]"])
+    security = lockstep_security(0)
+    station = OperatorStation(sc, security, session=2, n_dof=2)
+    assert station.request(Mode.AUTONOMOUS, 0.0)  # e.g. a scripted request at t = 0, or the control socket
+    slave = SlaveCore.from_scenario(sc, security, session=1)
+    _exchange(station, slave, 50, 0, [])
+    assert slave.mode is Mode.AUTONOMOUS and station.core.mode is Mode.AUTONOMOUS
+    assert [(s.mode, s.epoch, s.forced) for s in station.core.requester.switches] == [(Mode.AUTONOMOUS, 1, False)]
+
+
+def test_an_operator_that_restarts_puts_an_autonomous_slave_back_in_tele_operation() -> None:
+    sc = load_scenario("planar-teleop", overrides=["teleop.switch=[]"])
+    security = lockstep_security(0)
+    slave = SlaveCore.from_scenario(sc, security, session=1)
+    station = OperatorStation(sc, security, session=2, n_dof=2)
+    k, inbox = _exchange(station, slave, 50, 0, [])
+    station.request(Mode.AUTONOMOUS, k * 1e-3)
+    k, inbox = _exchange(station, slave, 50, k, inbox)
+    assert slave.mode is Mode.AUTONOMOUS
+    restarted = OperatorStation(sc, security, session=4, n_dof=2)  # a new operator process
+    q = np.array([0.6, -1.2])
+    out = slave.step(now_ns=k * TS_NS, inbox=[], q=q, dq=np.zeros(2), tau_int=np.zeros(2)).outbox
+    inbox = restarted.step(0.0, k * TS_NS, out).outbox
+    step = slave.step(now_ns=(k + 1) * TS_NS, inbox=inbox, q=q, dq=np.zeros(2), tau_int=np.zeros(2))
+    assert step.transition is not None and step.transition.value == "A->T" and slave.mode is Mode.TELEOP
+    last = slave.follower.switches[-1]
+    assert (last.transition.value, last.epoch, last.forced) == ("A->T", 0, True)

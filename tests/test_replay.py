@@ -66,18 +66,20 @@ def _run(rep: Replay, periods: int) -> tuple[list[str], np.ndarray, np.ndarray, 
 
 # --- Recording ---
 
-def test_a_recording_keeps_its_rows_across_chunks() -> None:
-    q, dq, tau = _motion(5000)  # more than one 4096-row chunk
+def test_a_recording_keeps_its_rows_as_it_grows() -> None:
+    q, dq, tau = _motion(9000)  # past its first capacity (4096 rows) twice
     rec = Recording(2, TS)
     assert [a.shape for a in rec.arrays()] == [(0, 2)] * 3
-    for row in zip(q, dq, tau):
+    early = None
+    for i, row in enumerate(zip(q, dq, tau)):
         rec.add(*row)
-    assert rec.rows == 5000
+        if i == 4000:
+            early = [a.copy() for a in rec.arrays()]
+    assert rec.rows == 9000
     for got, want in zip(rec.arrays(), (q, dq, tau), strict=True):
         assert np.array_equal(got, want)
-    got = rec.arrays()[0]
-    got[:] = 0.0  # a copy: the recording is unchanged
-    assert np.array_equal(rec.arrays()[0], q)
+    for got, want in zip(early, (q, dq, tau), strict=True):  # what was read before it grew still holds
+        assert np.array_equal(got, want[:4001])
 
 
 def test_a_recording_copies_what_it_is_given() -> None:

@@ -118,3 +118,49 @@ def test_the_tracker_keys_reach_the_tracker() -> None:
 ])
 def test_bad_teleop_values_name_the_key_and_the_choices(override: str, message: str) -> None:
     _config_error("planar-teleop", [override], match=message)
+
+
+def test_a_keyframe_the_model_lacks_is_refused_naming_its_keyframes() -> None:
+    from operator_node.station import OperatorStation
+    from common.wire.envelope import lockstep_security
+
+    sc = load_scenario("planar-teleop", overrides=["teleop.master_keyframe=hom"])
+    with pytest.raises(ConfigError, match="teleop.master_keyframe = 'hom' is not a keyframe of the model; its keyframes: home"):
+        OperatorStation(sc, lockstep_security(0), session=2)
+
+
+def test_the_cloud_node_and_the_operator_refuse_each_others_topology(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    node = ["--bind", "127.0.0.1:1", "--peer", "127.0.0.1:2", "--out", str(tmp_path / "n"), "--insecure", "--no-rt"]
+    for args, said in ((["cloud", "planar-teleop"], "is a tele-operation"),
+                       (["operator", "run", "planar-fig5"], "is not a tele-operation")):
+        res = subprocess.run([sys.executable, "-m", "tdpa", *args, *node], capture_output=True, text=True, timeout=60)
+        lines = [line for line in res.stderr.splitlines() if not line.startswith("warning:")]
+        assert res.returncode != 0 and len(lines) == 1 and said in lines[0], res.stderr
+
+
+def test_operator_switch_refuses_what_is_not_an_operator_in_one_line() -> None:
+    import json
+    import socket
+    import threading
+
+    from click.testing import CliRunner
+
+    from tdpa.cli import main
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+
+    def answer() -> None:  # something that answers ok, but not as an operator node does
+        _, sender = sock.recvfrom(256)
+        sock.sendto(json.dumps({"ok": True}).encode(), sender)
+
+    thread = threading.Thread(target=answer)
+    thread.start()
+    res = CliRunner().invoke(main, ["operator", "switch", "--control", f"127.0.0.1:{port}", "autonomous"])
+    thread.join(timeout=10)
+    sock.close()
+    assert res.exit_code != 0 and "is not an operator node" in res.output and "Traceback" not in res.output

@@ -30,7 +30,7 @@ RECORDING_FILE = "recording.npz"
 RECORDING_PART = "recording.part"  # a real run's current recording, streamed as the log is (robot_node/runner.py)
 RECORDING_FIELDS = {"t": (), "t_clock": (), "q": ("n",), "dq": ("n",), "tau_int": ("n",)}  # its columns
 STOP_S = 0.5  # [s] a recording that ends in motion comes to rest over this long (a quintic), then holds
-_CHUNK = 4096  # rows a recording grows by
+_FIRST_ROWS = 4096  # a recording's first capacity; it doubles when full (amortised O(1) per row)
 
 
 class Recording:
@@ -40,23 +40,23 @@ class Recording:
         self.n = n
         self.ts = ts_s
         self.rows = 0
-        self._chunks: list[np.ndarray] = []  # each (_CHUNK, 3, n): q, dq, tau_int
+        self._data = np.empty((3, _FIRST_ROWS, n))  # q, dq, tau_int
 
     def add(self, q: np.ndarray, dq: np.ndarray, tau_int: np.ndarray) -> None:
-        i = self.rows % _CHUNK
-        if i == 0:
-            self._chunks.append(np.empty((_CHUNK, 3, self.n)))
-        row = self._chunks[-1][i]
-        row[0], row[1], row[2] = q, dq, tau_int
-        self.rows += 1
+        i = self.rows
+        if i == self._data.shape[1]:
+            grown = np.empty((3, 2 * i, self.n))
+            grown[:, :i] = self._data
+            self._data = grown
+        d = self._data
+        d[0, i], d[1, i], d[2, i] = q, dq, tau_int
+        self.rows = i + 1
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, dq, tau_int), each shape (rows, n), copies."""
-        if not self.rows:
-            empty = np.empty((0, self.n))
-            return empty, empty.copy(), empty.copy()
-        rows = np.concatenate(self._chunks)[: self.rows]
-        return rows[:, 0].copy(), rows[:, 1].copy(), rows[:, 2].copy()
+        """(q, dq, tau_int), each shape (rows, n): views, not to be written to (a copy costs a switch's
+        cycle milliseconds on a long recording)."""
+        d = self._data[:, : self.rows]
+        return d[0], d[1], d[2]
 
     def save(self, path: Path) -> Path:
         """Write the recording to ``path`` (as it is named: an open file, so numpy adds no suffix)."""
@@ -88,24 +88,27 @@ class Recording:
             raise ConfigError(f"teleop.replay_file '{path}' was recorded at ts = {ts} s; this run's is {ts_s} s")
         if not len(q):
             raise ConfigError(f"teleop.replay_file '{path}' holds no samples")
+        if any(not np.issubdtype(a.dtype, np.floating) or not np.isfinite(a).all() for a in (q, dq, tau)):
+            raise ConfigError(f"teleop.replay_file '{path}' holds values that are not finite numbers")
         rec = cls(n, ts_s)
-        for row in zip(q, dq, tau):
-            rec.add(*row)
+        rec._data = np.stack([q, dq, tau]).astype(float)
+        rec.rows = len(q)
         return rec
 
 
 def _smooth(x: np.ndarray, window: int) -> np.ndarray:
     """A zero-phase moving average of ``window`` samples along axis 0, run forward and backward; the ends are
-    padded by odd reflection, which keeps their slope (held edges would bend a moving end)."""
+    padded by odd reflection, which keeps their slope (held edges would bend a moving end). Running sums,
+    all joints at once: a few milliseconds for minutes of recording."""
     if window <= 1 or len(x) < 2:
         return x
-    kernel = np.ones(window) / window
     pad = window // 2 + 1
 
     def once(a: np.ndarray) -> np.ndarray:
-        padded = np.pad(a, ((pad, pad), (0, 0)), mode="reflect", reflect_type="odd")
-        out = np.stack([np.convolve(padded[:, j], kernel, mode="same") for j in range(a.shape[1])], axis=1)
-        return out[pad:-pad]
+        c = np.cumsum(np.pad(a, ((pad, pad), (0, 0)), mode="reflect", reflect_type="odd"), axis=0)
+        # the centred window of np.convolve's "same": padded rows p - lo + 1 .. p + hi for row p = i + pad
+        lo, hi, n = window // 2 + 1, (window - 1) // 2, len(a)
+        return (c[pad + hi: pad + hi + n] - c[pad - lo: pad - lo + n]) / window
 
     return once(once(x)[::-1])[::-1]
 

@@ -25,7 +25,7 @@ class MujocoPlant:
 
     def __init__(self, model_path: str | Path, site: str, *, keyframe: str = "home",
                  q0: tuple[float, ...] = (), rate_limit: float = 0.0,
-                 velocity_limits: tuple[float, ...] = ()) -> None:
+                 velocity_limits: tuple[float, ...] = (), keyframe_key: str = "robot.keyframe") -> None:
         try:
             self.model = mujoco.MjModel.from_xml_path(str(model_path))
         except ValueError as exc:
@@ -64,6 +64,7 @@ class MujocoPlant:
         # energy at the robot's port (its observer books the torque the core commands), and its lowest value
         self.limiter_energy = 0.0
         self.limiter_energy_min = 0.0
+        self.keyframe_key = keyframe_key  # the config key that names the keyframe, for its error
         self.reset(keyframe=keyframe, q0=q0)
 
     @classmethod
@@ -84,6 +85,10 @@ class MujocoPlant:
             key = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, keyframe)
             if key >= 0:
                 mujoco.mj_resetDataKeyframe(m, d, key)
+            elif m.nkey:  # a model without keyframes starts at zeros; one with them must name one it has
+                names = ", ".join(m.key(i).name for i in range(m.nkey))
+                raise ConfigError(f"{self.keyframe_key} = '{keyframe}' is not a keyframe of the model; its keyframes: "
+                                  f"{names}")
         mujoco.mj_forward(m, d)
         self._last_tau = np.zeros(self.n)  # the rate limiter starts from rest
         self._g_step = self.gravity().copy()

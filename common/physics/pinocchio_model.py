@@ -1,4 +1,5 @@
-"""The cloud's kinematic model: Pinocchio built from the same MJCF that the robot's MuJoCo loads."""
+"""The robot's model on Pinocchio, built from the same MJCF that MuJoCo loads: the cloud controller's kinematics,
+the slave tracker's inverse dynamics."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from common.errors import ConfigError
 
 
 class PinocchioModel:
-    """Forward kinematics and the tool Jacobian of ``site`` (a frame of the MJCF model)."""
+    """Forward kinematics and the tool Jacobian of ``site`` (a frame of the MJCF model), and the inverse dynamics."""
 
     def __init__(self, model_path: str | Path, site: str) -> None:
         try:
