@@ -31,6 +31,7 @@ import numpy as np
 
 from common.channel.wave_port import WavePort
 from common.config.scenario import Scenario
+from common.config.teleop import TeleopSection
 from common.control.trajectory import Ramp
 from common.control.mode import MODE_CODE, MODES_BY_CODE, Mode, ModeRequester, OperatorSwitch
 from common.errors import ConfigError, RemoteError
@@ -81,7 +82,8 @@ class OperatorCore:
     """
 
     def __init__(self, *, n_dof: int, ts_s: float, b: np.ndarray, port: WavePort, security: Security, session: int,
-                 config: bytes, teleop, damping: np.ndarray, safe_after: int = 20, raw: bool = False) -> None:
+                 config: bytes, teleop: TeleopSection, damping: np.ndarray, safe_after: int = 20,
+                 raw: bool = False) -> None:
         self.n = n_dof
         self.ts = ts_s
         self.b = b

@@ -40,18 +40,20 @@ from robot_node.slave import SlaveCore
 from common.physics.mujoco_plant import MujocoPlant
 
 
-def _status(status: StatusFile, core: RobotCore, x_r: np.ndarray, t_s: float, rtts: list[int], cycles: int) -> dict:
+def _status(status: StatusFile, core: RobotCore | SlaveCore, x_r: np.ndarray, t_s: float, rtts: list[int],
+            cycles: int) -> dict:
     """This second's ``status.json``: the node time ``t_s`` [s], the tool position ``x_r`` [m] of this
     cycle, the median round trip of the last second's fresh commands ``rtts`` [ns] in ``rtt_ms`` [ms],
     the share of the last second's session cycles with a fresh command (``success``) and of its cycles
-    in which the PC acted (``alpha_active``), alpha now [N·m·s/rad] and the core's state."""
+    in which the PC acted (``alpha_active``), alpha now [N·m·s/rad], the core's state and a slave's mode."""
     new = np.asarray(rtts)
     in_session = core.cycle - core.session_cycle if core.session_cycle >= 0 else 0
     return {"node": "robot", "t_s": t_s, "state": core.state, "x_r": x_r.tolist(),
             "rtt_ms": float(np.median(new)) * 1e-6 if new.size else None,
             "success": share(status.since("fresh", core.fresh_cycles), status.since("session", in_session)),
             "alpha": core.port.coef,
-            "alpha_active": share(status.since("pc", core.port.active_steps), status.since("cycles", cycles))}
+            "alpha_active": share(status.since("pc", core.port.active_steps), status.since("cycles", cycles)),
+            **({"mode": core.mode.value} if isinstance(core, SlaveCore) else {})}
 
 
 def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int], duration_s: float | None,

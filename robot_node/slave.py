@@ -42,6 +42,7 @@ import numpy as np
 
 from common.channel.wave_port import WavePort
 from common.config.scenario import Scenario
+from common.config.teleop import TeleopSection
 from common.control.trajectory import Ramp, blended_offset
 from common.control.mode import MODE_CODE, MODES_BY_CODE, LinkAction, Mode, ModeFollower, SlaveSwitch, Transition
 from common.control.replay import Recording, Replay
@@ -78,7 +79,7 @@ class SlaveCore:
     """
 
     def __init__(self, *, n_dof: int, ts_s: float, b: np.ndarray, port: WavePort, tracker: Tracker,
-                 security: Security, session: int, config: bytes, teleop, coupling_k: np.ndarray,
+                 security: Security, session: int, config: bytes, teleop: TeleopSection, coupling_k: np.ndarray,
                  coupling_b: np.ndarray, safe_damping: np.ndarray, safe_after: int = 20,
                  replay_file: Recording | None = None, raw: bool = False) -> None:
         self.n = n_dof
@@ -126,7 +127,7 @@ class SlaveCore:
         self.v = zero.copy()
         self.q_ref = np.full(n_dof, np.nan)
         self.tau_int = zero.copy()
-        # ∫ tau_p·dp, what the slave terminal put into the channel [J]: net per mode, and the largest net of one phase
+        # ∫ tau_p·dp, what the slave terminal put into the channel [J]: net per mode, and the most of one phase
         self.terminal_J = {Mode.TELEOP.value: 0.0, Mode.AUTONOMOUS.value: 0.0}
         self.terminal_peak_J = 0.0
         self._phase_J = 0.0
@@ -185,7 +186,8 @@ class SlaveCore:
                 self.link_action = None
                 if not new:  # (a new session put the follower back in tele-operation already)
                     transition = self._switch(self.follower.link_back(self.cycle), q, dq)
-            transition = self._switch(self.follower.offer(MODES_BY_CODE[pkt.mode_req], pkt.epoch, self.cycle), q, dq) or transition
+            offered = self.follower.offer(MODES_BY_CODE[pkt.mode_req], pkt.epoch, self.cycle)
+            transition = self._switch(offered, q, dq) or transition
             self.since_fresh = 0
             self.fresh_cycles += 1
             self.port.receive_peer_energy(pkt.e_in)

@@ -462,7 +462,8 @@ def operator_run(out: Path, control: str | None, **kwargs) -> None:
     s = _run_node("operator", out=out, control=parse_address(control, "--control") if control else None, **kwargs)
     modes = ", ".join(f"{m['mode']} (epoch {m['epoch']}, cycle {m['req_cycle']}, acked at {m['ack_cycle']})"
                       for m in s["modes"]) or "none"
-    click.echo(f"operator: {s['cycles']} cycles, ended by {s['ended']}; mode requests: {modes} -> {out / 'summary.json'}")
+    click.echo(f"operator: {s['cycles']} cycles, ended by {s['ended']}; mode requests: {modes} "
+               f"-> {out / 'summary.json'}")
 
 
 @operator.command("switch", epilog=_OPERATOR_EPILOG)

@@ -165,7 +165,7 @@ def launch(scenario: Scenario, scenario_arg: str, overrides: list[str], *, base:
                                                start_new_session=True)
         deadline = time.monotonic() + duration + 60.0  # start-up (model loading) plus a margin
         if progress is not None:
-            watch(procs["robot"], out, progress, deadline=deadline)
+            watch(procs["robot"], out, progress, deadline=deadline, peer=peer)
         for p in procs.values():
             try:
                 p.wait(timeout=max(1.0, deadline - time.monotonic()))

@@ -63,6 +63,23 @@ def status_line(robot: dict[str, Any] | None, cloud: dict[str, Any] | None, *, n
     ])
 
 
+def teleop_status_line(robot: dict[str, Any] | None, operator: dict[str, Any] | None, *,
+                       now_s: float | None = None) -> str:
+    """One line of a tele-operation run from the slave's (the robot node's) and the operator's status: the
+    slave's time, RTT, success and PC activity, the slave's mode, and what the operator asked at which epoch."""
+    robot, operator = _fresh(robot, now_s), _fresh(operator, now_s)
+    r, o = robot or {}, operator or {}
+    asked = f"asked {o['mode_req']} (epoch {o['epoch']})" if o else f"operator {UNKNOWN}"
+    return " | ".join([
+        _field("t", r.get("t_s"), ".1f", 7, " s"),
+        _field("RTT", r.get("rtt_ms"), ".1f", 8, " ms"),
+        _field("success", r.get("success"), ".1%", 6),
+        _field("PC α", r.get("alpha_active"), ".1%", 6),
+        f"slave {r.get('mode', UNKNOWN)}, {asked}",
+        f"robot {r.get('state', UNKNOWN)}",
+    ])
+
+
 def _print(stream: TextIO, line: str, tty: bool, width: int) -> int:
     """On a terminal, overwrite the previous line (padded to its width, cut to the terminal's, as a
     wrapped line could not be overwritten); elsewhere, a new line. Returns the width written."""
@@ -73,18 +90,18 @@ def _print(stream: TextIO, line: str, tty: bool, width: int) -> int:
     return max(width, len(line))
 
 
-def watch(robot: subprocess.Popen, out: Path, stream: TextIO, *, deadline: float) -> None:
+def watch(robot: subprocess.Popen, out: Path, stream: TextIO, *, deadline: float, peer: str = "cloud") -> None:
     """While the ``robot`` process runs (the run's time is its), until the host clock reaches
-    ``deadline`` [s, time.monotonic]: one status line a second from ``out/robot`` and ``out/cloud``
-    on ``stream``."""
+    ``deadline`` [s, time.monotonic]: one status line a second from ``out/robot`` and ``out/PEER`` (the
+    cloud's, or in tele-operation the operator's) on ``stream``."""
+    line_of = teleop_status_line if peer == "operator" else status_line
     tty = stream.isatty()
     width = 0
     due = math.floor(time.monotonic()) + PHASE_S
     while time.monotonic() < deadline and robot.poll() is None:
         now = time.monotonic()
         if now >= due:
-            line = status_line(read_status(out / "robot" / STATUS_NAME), read_status(out / "cloud" / STATUS_NAME),
-                               now_s=now)
+            line = line_of(read_status(out / "robot" / STATUS_NAME), read_status(out / peer / STATUS_NAME), now_s=now)
             width = _print(stream, line, tty, width)
             due = math.floor(now - PHASE_S) + 1 + PHASE_S
         time.sleep(0.05)  # notice the robot's end within 50 ms

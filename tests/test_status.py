@@ -44,6 +44,17 @@ def test_status_line_prints_dashes_for_what_is_not_known() -> None:
     assert "RTT  82.1 ms" in status_line(ROBOT, None)
 
 
+def test_the_tele_operation_line_shows_the_slaves_mode_and_the_operators_request() -> None:
+    slave = dict(ROBOT, mode="teleop")
+    operator = {"node": "operator", "t_s": 11.9, "t_clock_s": 100.0009, "state": "active", "mode": "teleop",
+                "mode_req": "autonomous", "epoch": 1, "alpha": 0.0}
+    line = progress.teleop_status_line(slave, operator)
+    for part in ("t  12.0 s", "RTT  82.1 ms", "success  96.9%", "PC α   3.2%", "slave teleop, asked autonomous (epoch 1)",
+                 "robot active"):
+        assert part in line, (part, line)
+    assert "err" not in line and f"operator {UNKNOWN}" in progress.teleop_status_line(slave, None)
+
+
 def test_tracking_error_needs_both_nodes_sampled_at_the_same_time() -> None:
     assert tracking_error_m(ROBOT, CLOUD) == pytest.approx(0.005)
     assert tracking_error_m(ROBOT, dict(CLOUD, t_clock_s=100.0004 + progress.PAIR_TOL_S * 2)) is None
