@@ -168,7 +168,7 @@ class OperatorCore:
                 self.events.append({"event": "link lost", "cycle": self.cycle})
         w_m = self.channel.step()
         if self.machine.state is OperatorState.ACTIVE:
-            tau, u = self._raw(q, dq, w_m) if self.raw else self._port_step(q, dq, w_m)
+            tau, u = self._raw(q, dq) if self.raw else self._port_step(q, dq, w_m)
         else:
             tau, u = -self.damping * dq, self._silent
         self.tau = tau
@@ -208,7 +208,7 @@ class OperatorCore:
         self.port.send(u)
         return -self.b * dq - self.sqrt2b * v, u
 
-    def _raw(self, q: np.ndarray, dq: np.ndarray, w_m: float) -> tuple[np.ndarray, np.ndarray]:
+    def _raw(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The ablation's master: a PD toward the delayed slave in both modes (position-position)."""
         tau = self._silent
         if np.isfinite(self.q_sr[0]):
