@@ -266,7 +266,8 @@ Examples:
   tdpa sim planar-teleop --out runs/teleop && tdpa plot runs/teleop""")
 @click.argument("run_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Image file (default RUN_DIR/fig8.png for one run, ./fig8.png for several).")
+              help="Image file (default RUN_DIR/fig8.png for one run, ./fig8.png for several; teleop.png for "
+                   "tele-operation runs).")
 def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
     """Plot runs as the paper's Figure 8 does, one column per RUN_DIR.
 
