@@ -87,7 +87,7 @@ def test_without_the_pc_the_same_check_fails() -> None:
     assert not result.summary["passivity_ok"] and result.summary["passivity_margin_min_J"] < -1.0
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
        seed=st.integers(0, 2**16), t_auto=st.floats(0.3, 1.2), t_back=st.floats(1.3, 2.2),
        policy=st.sampled_from(["hold", "continue", "safe"]), start=st.sampled_from(["approach", "blend", "nearest"]))

@@ -102,7 +102,7 @@ def test_a_request_during_a_blackout_is_kept_and_acted_on_when_the_link_returns(
 
 
 def test_raw_positions_is_not_passive_in_autonomous_mode_at_a_constant_100_ms() -> None:
-    sc = load_scenario("planar-teleop", overrides=[*SHORT, "teleop.channel=raw-positions",
+    sc = load_scenario("planar-teleop", overrides=[*SHORT, "teleop.channel=raw-positions", "scenario.duration_s=6.0",
                                                    'netem.up.spec="delay 100ms"', 'netem.down.spec="delay 100ms"'])
     s = simulate(sc).summary
     assert s["variant"] == "raw-positions"

@@ -130,15 +130,16 @@ def test_a_keyframe_the_model_lacks_is_refused_naming_its_keyframes() -> None:
 
 
 def test_the_cloud_node_and_the_operator_refuse_each_others_topology(tmp_path) -> None:
-    import subprocess
-    import sys
+    from click.testing import CliRunner
+
+    from tdpa.cli import main
 
     node = ["--bind", "127.0.0.1:1", "--peer", "127.0.0.1:2", "--out", str(tmp_path / "n"), "--insecure", "--no-rt"]
     for args, said in ((["cloud", "planar-teleop"], "is a tele-operation"),
                        (["operator", "run", "planar-fig5"], "is not a tele-operation")):
-        res = subprocess.run([sys.executable, "-m", "tdpa", *args, *node], capture_output=True, text=True, timeout=60)
+        res = CliRunner().invoke(main, [*args, *node])
         lines = [line for line in res.stderr.splitlines() if not line.startswith("warning:")]
-        assert res.returncode != 0 and len(lines) == 1 and said in lines[0], res.stderr
+        assert res.exit_code != 0 and len(lines) == 1 and said in lines[0], res.stderr
 
 
 def test_operator_switch_refuses_what_is_not_an_operator_in_one_line() -> None:
