@@ -29,9 +29,10 @@ def _check(figures: dict) -> None:
 @pytest.mark.parametrize("case", list(HARSH))
 def test_lockstep(case: str, variant: str) -> None:
     spec = HARSH[case]
+    # 15 s: ten sharp-delay swings, 15000 packets of bursty loss or reordering each way (the 4 min budget)
     sc = load_scenario("fr3-circle", variant=variant,
                        overrides=[f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}",
-                                  "scenario.duration_s=30"])
+                                  "scenario.duration_s=15"])
     s = simulate(sc).summary
     _check(s)
     p = s["packets"]

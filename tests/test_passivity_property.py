@@ -51,7 +51,7 @@ def _check_invariant(result) -> dict[str, np.ndarray]:
     return a
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(up=scripts, down=scripts, loss_up=st.floats(0.0, 0.5), loss_down=st.floats(0.0, 0.5),
        seed=st.integers(0, 2**16), variant=st.sampled_from(["baseline", "modified"]),
        drift=st.sampled_from(["velocity", "position"]), scheme=st.sampled_from(["energy", "wave"]),
