@@ -363,3 +363,20 @@ def test_a_blend_longer_than_the_rest_of_the_recording_goes_on_past_its_end(star
     assert np.array_equal(q[active:], np.broadcast_to(q[active], q[active:].shape))
     np.testing.assert_allclose(q[-1], rep.q[-1] + rep.dq[-1] * (STOP_S / 2), rtol=0, atol=1e-12)
     np.testing.assert_allclose(dq[active:], 0.0, rtol=0, atol=1e-12)
+
+
+def test_a_streamed_recording_part_is_a_replay_file_too(tmp_path) -> None:
+    from common.control.replay import RECORDING_FIELDS
+    from common.runtime.recorder import LogOptions, Recorder
+
+    q, dq, tau = _motion(250)
+    part = Recorder(2, folder=tmp_path / "recording.part", options=LogOptions(chunk_rows=64), fields=RECORDING_FIELDS)
+    for k, row in enumerate(zip(q, dq, tau)):  # as the robot node streams it, with a jittery wall clock
+        part.row(k * TS + 1e-6 * (k % 3), 100.0 + k * TS, q=row[0], dq=row[1], tau_int=row[2])
+        part.due()
+    part.flush()  # as a kill -9 after an append leaves it: no close
+    back = Recording.load(tmp_path / "recording.part", 2, TS)
+    for got, want in zip(back.arrays(), (q, dq, tau), strict=True):
+        assert np.array_equal(got, want)
+    with pytest.raises(ConfigError, match="a robot with 2 joints; this robot has 7"):
+        Recording.load(tmp_path / "recording.part", 7, TS)

@@ -198,7 +198,7 @@ class Scenario:
         candidates = [given] if given.is_absolute() else [
             *([Path(self.source).parent / given] if self.source else []), Path.cwd() / given]
         for c in candidates:
-            if c.is_file():
+            if c.is_file() or c.is_dir():  # a recording.npz, or a real run's recording.part folder
                 return c.resolve()
         raise ConfigError(f"teleop.replay_file = '{name}' not found")
 

@@ -113,8 +113,9 @@ class TeleopSection:
     replay_blend_s: float = field(default=0.5, metadata=doc(
         "s", "> 0, finite", "How long blend and nearest take to blend the offset out."))
     replay_file: str = field(default="", metadata=doc(
-        "—", "empty, or a recording.npz path", "Replay an earlier run's recording (relative to the config's "
-        "folder, else the working directory); empty: this run's own tele-operation."))
+        "—", "empty, or a recording.npz or recording.part path", "Replay an earlier run's recording, or what a "
+        "killed real run streamed (relative to the config's folder, else the working directory); empty: this "
+        "run's own tele-operation."))
     replay_torque: str = field(default="none", metadata=doc(
         "—", one_of(REPLAY_TORQUES), '"feedforward": add the recorded interaction torque to the tracker\'s.'))
     replay_smooth_s: float = field(default=0.02, metadata=doc(

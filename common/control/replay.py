@@ -71,14 +71,19 @@ class Recording:
 
     @classmethod
     def load(cls, path: Path, n: int, ts_s: float) -> "Recording":
-        """The recording in ``path`` for a robot of ``n`` joints at period ``ts_s`` [s]; raises ConfigError
-        in one line when it is not one, is another robot's (n_dof), another period's, or empty."""
+        """The recording in ``path`` for a robot of ``n`` joints at period ``ts_s`` [s]: a ``recording.npz``, or
+        a real run's streamed ``recording.part`` folder (what a killed slave left; its period is the rows'
+        spacing); raises ConfigError in one line when it is not one, is another robot's (n_dof), another
+        period's, or empty."""
         try:
-            data = np.load(path, allow_pickle=False)
-            if not isinstance(data, np.lib.npyio.NpzFile):
-                raise ValueError("not an .npz archive")
-            with data:
-                q, dq, tau, ts = data["q"], data["dq"], data["tau_int"], float(data["ts_s"])
+            if Path(path).is_dir():
+                q, dq, tau, ts = cls._columns(Path(path), ts_s)
+            else:
+                data = np.load(path, allow_pickle=False)
+                if not isinstance(data, np.lib.npyio.NpzFile):
+                    raise ValueError("not an .npz archive")
+                with data:
+                    q, dq, tau, ts = data["q"], data["dq"], data["tau_int"], float(data["ts_s"])
         except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
             raise ConfigError(f"teleop.replay_file '{path}' is not a recording ({type(exc).__name__})") from None
         if q.ndim != 2 or q.shape[1] != n or dq.shape != q.shape or tau.shape != q.shape:
@@ -94,6 +99,20 @@ class Recording:
         rec._data = np.stack([q, dq, tau]).astype(float)
         rec.rows = len(q)
         return rec
+
+
+    @staticmethod
+    def _columns(folder: Path, ts_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """(q, dq, tau_int, ts) of a ``recording.part`` folder (its ``log/`` of .npy columns), the rows all
+        fields hold; ts from the rows' median spacing of ``t``, ``ts_s`` for a single row."""
+        log = folder / "log" if (folder / "log").is_dir() else folder
+        cols = {name: np.load(log / f"{name}.npy", allow_pickle=False) for name in ("t", "q", "dq", "tau_int")}
+        rows = min(len(a) for a in cols.values())  # a kill between two fields' appends
+        t = cols["t"][:rows]
+        ts = float(np.median(np.diff(t))) if rows > 1 else ts_s
+        if rows > 1 and abs(ts - ts_s) < 0.01 * ts_s:  # the wall clock's jitter: the period it ran at
+            ts = ts_s
+        return cols["q"][:rows], cols["dq"][:rows], cols["tau_int"][:rows], ts
 
 
 def _smooth(x: np.ndarray, window: int) -> np.ndarray:
