@@ -18,10 +18,10 @@ import time
 from dataclasses import dataclass, field
 from typing import Callable
 
-from common.errors import EnvironmentFailure, RemoteError, TdpaError
+from common.errors import RemoteError, TdpaError
 from common.runtime.histogram import Histogram
-from common.wire.udp_endpoint import (MAX_DATAGRAM, SO_TIMESTAMPNS, STAMP_SPACE, enlarge_receive_buffer, kernel_stamp_ns,
-                                 resolve)
+from common.wire.udp_endpoint import (MAX_DATAGRAM, SO_TIMESTAMPNS, STAMP_SPACE, bind_udp, enlarge_receive_buffer,
+                                      kernel_stamp_ns, resolve)
 from netem.link import Link
 from netem.spec import parse_spec
 
@@ -72,13 +72,7 @@ class UdpShim:
 
     @staticmethod
     def _bind(addr: tuple[str, int]) -> socket.socket:
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            sock.bind(resolve(addr, "address"))
-        except OSError as exc:
-            sock.close()
-            raise EnvironmentFailure(f"cannot bind {addr[0]}:{addr[1]}: {exc.strerror}") from None
-        sock.setblocking(False)
+        sock = bind_udp(addr, "address")
         enlarge_receive_buffer(sock)
         try:
             sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)

@@ -16,13 +16,12 @@ carries it, and the slave acts on it when the link returns.
 from __future__ import annotations
 
 import json
-import socket
 from pathlib import Path
 from typing import Callable
 
 from common.config.scenario import Scenario
 from common.control.mode import Mode
-from common.errors import ConfigError, EnvironmentFailure
+from common.errors import ConfigError
 from common.runtime.histogram import Histogram
 from common.runtime.node_report import LogWarning, begin_loop, identity, log_figures, packets, port_figures, rtt_ms, \
     tell_mismatch
@@ -32,7 +31,7 @@ from common.runtime.records import TELEOP_FIELDS
 from common.runtime.scheduler import FixedRateScheduler
 from common.runtime.status import STATUS_NAME, StatusFile
 from common.wire.envelope import Security, new_session_id
-from common.wire.udp_endpoint import UdpEndpoint, resolve
+from common.wire.udp_endpoint import UdpEndpoint, bind_udp
 from operator_node.station import OperatorStation
 
 MODES = tuple(m.value for m in Mode)
@@ -42,13 +41,7 @@ class ControlSocket:
     """The operator's mode-request socket, bound to ``bind``; non-blocking, polled once a cycle."""
 
     def __init__(self, bind: tuple[str, int]) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.bind(resolve(bind, "--control"))
-        except OSError as exc:
-            self.sock.close()
-            raise EnvironmentFailure(f"--control {bind[0]}:{bind[1]}: cannot bind ({exc.strerror})") from None
-        self.sock.setblocking(False)
+        self.sock = bind_udp(bind, "--control")
         self.requests = 0
 
     def poll(self, station: OperatorStation, t_s: float) -> None:

@@ -56,18 +56,25 @@ def parse_address(text: str, what: str) -> tuple[str, int]:
     return host, int(port)
 
 
+def bind_udp(addr: tuple[str, int], what: str) -> socket.socket:
+    """A non-blocking UDP socket bound to ``addr`` (``what``: the option that named it, for a host that does
+    not resolve); an EnvironmentFailure in one line when the address cannot be bound."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sock.bind(resolve(addr, what))
+    except OSError as exc:
+        sock.close()
+        raise EnvironmentFailure(f"cannot bind {addr[0]}:{addr[1]}: {exc.strerror}") from None
+    sock.setblocking(False)
+    return sock
+
+
 class UdpEndpoint:
     """Bound to ``bind``, sending to ``peer``; counts sent, send errors and received datagrams."""
 
     def __init__(self, bind: tuple[str, int], peer: tuple[str, int]) -> None:
         self.peer = resolve(peer, "--peer")
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.bind(resolve(bind, "--bind"))
-        except OSError as exc:
-            self.sock.close()
-            raise EnvironmentFailure(f"cannot bind {bind[0]}:{bind[1]}: {exc.strerror}") from None
-        self.sock.setblocking(False)
+        self.sock = bind_udp(bind, "--bind")
         self.receive_buffer = enlarge_receive_buffer(self.sock)
         self.sent = 0
         self.send_errors = 0
