@@ -24,7 +24,7 @@ from common.config.scenario import Scenario
 from common.wire.envelope import lockstep_security
 from common.errors import ConfigError
 from common.runtime.recorder import LogOptions, Recorder
-from common.runtime.records import PlantRecord
+from common.runtime.records import FIELDS, PlantRecord
 from common.runtime.node_report import SuccessRate, cloud_figures, robot_figures
 from common.runtime.runlog import LOG_DIR, chunks
 from common.runtime.summary import PASSIVITY_TOL_J, TrackingStats, write_summary
@@ -68,8 +68,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     sc = scenario.scenario
     ts, seed = sc.ts_s, sc.seed
     plant = MujocoPlant.from_scenario(scenario)
-    if abs(plant.ts - ts) > 1e-12:
-        raise ConfigError(f"scenario.ts_s = {ts} differs from the model's timestep {plant.ts}")
+    check_timestep(plant, ts, "model")
     # authenticated as in the real runtime, with a key made from the seed and fixed session ids (deterministic);
     # a restarted node gets the next id of its parity (robots odd, clouds even)
     security = lockstep_security(seed)
@@ -88,15 +87,12 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     clouds.append(cloud)
     if cloud.n != plant.n:
         raise ConfigError(f"MuJoCo sees {plant.n} joints, Pinocchio {cloud.n}")
-    base = str(Path(scenario.source).parent) if scenario.source else None
-    up_ch = VirtualChannel(up or build_link(scenario.netem.up, f"{seed}/up", base))
-    down_ch = VirtualChannel(down or build_link(scenario.netem.down, f"{seed}/down", base))
+    up_ch, down_ch = virtual_channels(scenario, up, down)
     plan = FaultPlan(scenario.faults, ts, up_ch, down_ch) if scenario.faults else None
     up_link, down_link = (plan.up, plan.down) if plan else (up_ch, down_ch)
     r_state = c_state = RUNNING
     steps = sc.steps
-    recorder = (Recorder(plant.n, folder=out_dir, options=log) if out_dir is not None
-                else Recorder(plant.n, capacity=steps, options=log)) if record else None
+    recorder = run_recorder(plant.n, steps, out_dir, log) if record else None
     success = SuccessRate()  # over the cycles of the robot process's session
     rp, cp = robot.port, cloud.port
     speed_limit = scenario.robot.max_joint_speed_rad_s
@@ -201,6 +197,29 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         result.out_dir = out_dir
         result.files = [out_dir / LOG_DIR, write_summary(out_dir / "summary.json", summary)]
     return result
+
+
+def check_timestep(plant: MujocoPlant, ts_s: float, what: str) -> None:
+    """A ConfigError unless the MuJoCo model (``what``: which) steps at the scenario's period ``ts_s`` [s]."""
+    if abs(plant.ts - ts_s) > 1e-12:
+        raise ConfigError(f"scenario.ts_s = {ts_s} differs from the {what}'s timestep {plant.ts}")
+
+
+def virtual_channels(scenario: Scenario, up: LinkModel | None, down: LinkModel | None
+                     ) -> tuple[VirtualChannel, VirtualChannel]:
+    """The run's two channels: ``up`` and ``down`` if given, else the scenario's netem links seeded from
+    its seed (trace files relative to its folder)."""
+    seed = scenario.scenario.seed
+    base = str(Path(scenario.source).parent) if scenario.source else None
+    return (VirtualChannel(up or build_link(scenario.netem.up, f"{seed}/up", base)),
+            VirtualChannel(down or build_link(scenario.netem.down, f"{seed}/down", base)))
+
+
+def run_recorder(n_dof: int, steps: int, out_dir: Path | None, log: LogOptions, fields: dict = FIELDS) -> Recorder:
+    """The run log's recorder: streamed to ``out_dir`` as ``log`` says, else in memory for ``steps`` rows."""
+    if out_dir is not None:
+        return Recorder(n_dof, folder=out_dir, options=log, fields=fields)
+    return Recorder(n_dof, capacity=steps, options=log, fields=fields)
 
 
 def _session_ports(robot: RobotCore, cloud: CloudCore, robots: list[RobotCore], clouds: list[CloudCore]):

@@ -21,14 +21,12 @@ from common.control.replay import RECORDING_FILE
 from common.errors import ConfigError
 from common.physics.mujoco_plant import MujocoPlant
 from common.runtime.node_report import SuccessRate, robot_figures
-from common.runtime.recorder import LogOptions, Recorder
+from common.runtime.recorder import LogOptions
 from common.runtime.records import TELEOP_FIELDS, PlantRecord
 from common.runtime.runlog import LOG_DIR, chunks
 from common.runtime.summary import PASSIVITY_TOL_J, write_summary
 from common.wire.envelope import lockstep_security
-from netem.channel import VirtualChannel
 from netem.link import LinkModel
-from netem.spec import build_link
 from operator_node.station import OperatorStation
 from robot_node.slave import SlaveCore
 from tdpa.teleop_report import lockstep_modes, teleop_figures
@@ -39,28 +37,23 @@ def simulate_teleop(scenario: Scenario, *, up: LinkModel | None = None, down: Li
                     on_step: Callable[[int, SlaveCore, OperatorStation], None] | None = None):
     """Run the tele-operation ``scenario`` to its end or to divergence; arguments as tdpa.lockstep.simulate's.
     Returns a :class:`tdpa.lockstep.SimResult` (``robots``: the slave core; ``clouds``: the operator station)."""
-    from tdpa.lockstep import SimResult, packets_of
+    from tdpa.lockstep import SimResult, check_timestep, packets_of, run_recorder, virtual_channels
 
     if scenario.faults:
         raise ConfigError("[[faults]] are not supported in the tele-operation topology yet")
     sc = scenario.scenario
     ts, seed = sc.ts_s, sc.seed
     plant = MujocoPlant.from_scenario(scenario)
-    if abs(plant.ts - ts) > 1e-12:
-        raise ConfigError(f"scenario.ts_s = {ts} differs from the model's timestep {plant.ts}")
+    check_timestep(plant, ts, "model")
     security = lockstep_security(seed)
     slave = SlaveCore.from_scenario(scenario, security, session=1)
     if slave.n != plant.n:
         raise ConfigError(f"MuJoCo sees {plant.n} joints, Pinocchio {slave.n}")
     station = OperatorStation(scenario, security, session=2, n_dof=plant.n)
-    if abs(station.plant.ts - ts) > 1e-12:
-        raise ConfigError(f"scenario.ts_s = {ts} differs from the master model's timestep {station.plant.ts}")
-    base = str(Path(scenario.source).parent) if scenario.source else None
-    up_ch = VirtualChannel(up or build_link(scenario.netem.up, f"{seed}/up", base))
-    down_ch = VirtualChannel(down or build_link(scenario.netem.down, f"{seed}/down", base))
+    check_timestep(station.plant, ts, "master model")
+    up_ch, down_ch = virtual_channels(scenario, up, down)
     steps = sc.steps
-    recorder = (Recorder(plant.n, folder=out_dir, options=log, fields=TELEOP_FIELDS) if out_dir is not None
-                else Recorder(plant.n, capacity=steps, options=log, fields=TELEOP_FIELDS)) if record else None
+    recorder = run_recorder(plant.n, steps, out_dir, log, TELEOP_FIELDS) if record else None
     success = SuccessRate()
     speed_limit = scenario.robot.max_joint_speed_rad_s
     raw = scenario.teleop.channel == "raw-positions"
