@@ -143,8 +143,7 @@ class RobotCore:
             if left is RobotState.WAITING:
                 self.session_cycle = self.cycle
             elif left is RobotState.SAFE:
-                entered = next(e["cycle"] for e in reversed(self.events) if e["event"] == "enter")
-                self.events.append({"event": "exit", "cycle": self.cycle, "duration_cycles": self.cycle - entered})
+                self.events.append(safe_mode_exit(self.events, self.cycle))
             self.since_fresh = 0
             self.fresh_cycles += 1
             self.side.receive(pkt.tau, pkt.e_in)
@@ -182,6 +181,12 @@ class RobotCore:
     def safe_mode_summary(self) -> dict:
         """``safe_mode`` figures of a summary (:func:`safe_mode_figures`)."""
         return safe_mode_figures(self.events, self.state is RobotState.SAFE)
+
+
+def safe_mode_exit(events: list[dict], cycle: int) -> dict:
+    """The event of leaving safe mode at ``cycle``, with how long it lasted since its last entry in ``events``."""
+    entered = next(e["cycle"] for e in reversed(events) if e["event"] == "enter")
+    return {"event": "exit", "cycle": cycle, "duration_cycles": cycle - entered}
 
 
 def safe_mode_figures(events: list[dict], in_safe_mode: bool) -> dict:

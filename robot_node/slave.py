@@ -55,7 +55,7 @@ from common.wire.codec import MAX_DOF, REPLAY_STATES, OperatorPacket, SlavePacke
 from common.wire.envelope import ROLE_OPERATOR, ROLE_ROBOT, Envelope, Security
 from common.wire.receiver import Receiver
 from common.wire.shared_config import SharedConfig
-from robot_node.core import TRANSITIONS, RobotEvent, RobotState, safe_mode_figures
+from robot_node.core import TRANSITIONS, RobotEvent, RobotState, safe_mode_exit, safe_mode_figures
 
 
 class SlaveStep(NamedTuple):
@@ -181,8 +181,7 @@ class SlaveCore:
             if left is RobotState.WAITING:
                 self.session_cycle = self.cycle
             elif left is RobotState.SAFE:
-                entered = next(e["cycle"] for e in reversed(self.events) if e["event"] == "enter")
-                self.events.append({"event": "exit", "cycle": self.cycle, "duration_cycles": self.cycle - entered})
+                self.events.append(safe_mode_exit(self.events, self.cycle))
                 self.link_action = None
                 if not new:  # (a new session put the follower back in tele-operation already)
                     transition = self._switch(self.follower.link_back(self.cycle), q, dq)
