@@ -276,10 +276,10 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
     file teleop.png): the master's, the slave's and the replay's joints with the autonomous bands and
     the mode requests; the torques and the contact force; both PCs' coefficients; the energies.
     """
-    from common.runtime.runlog import LOG_DIR
+    from common.runtime.runlog import teleop_log
     from tdpa.plots import run_figure, teleop_figure
 
-    teleop = [(d / LOG_DIR / "q_m.npy").is_file() for d in run_dirs]  # each figure checks its folders itself
+    teleop = [teleop_log(d) for d in run_dirs]  # each figure checks its folders itself
     if any(teleop) and not all(teleop):
         raise ConfigError("tdpa plot: tele-operation runs and cloud runs do not share a figure; plot them apart")
     name = "teleop.png" if all(teleop) else "fig8.png"

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from common.runtime.records import CloudRecord, MasterRecord
+from common.runtime.records import TELEOP_MARKER, CloudRecord, MasterRecord
 from common.runtime.runlog import READ_CHUNK_ROWS, load, read_rows
 from common.runtime.summary import TrackingStats
 
@@ -72,7 +72,7 @@ def merged_chunks(robot_dir: Path, cloud_dir: Path, *, step: int = 1):
     the robot's rows at a time; nothing without a session. ``cloud_dir``: the peer's folder (a cloud's or,
     in tele-operation, an operator's)."""
     r, c = load(robot_dir), load(cloud_dir)
-    topology = TELEOP if "q_m" in c else CLOUD
+    topology = TELEOP if TELEOP_MARKER in c else CLOUD
     clock = _session(r, c, topology)
     if clock is None:
         return

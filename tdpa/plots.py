@@ -15,6 +15,7 @@ from matplotlib.patches import Patch  # noqa: E402
 import numpy as np  # noqa: E402
 
 from common.errors import ConfigError  # noqa: E402
+from common.runtime.records import TELEOP_MARKER  # noqa: E402
 from common.runtime.runlog import load  # noqa: E402
 from tdpa.merge import merged_sample  # noqa: E402
 from tdpa.sweep import aggregate  # noqa: E402
@@ -201,7 +202,7 @@ def teleop_figure(run_dirs: list[Path], path: Path) -> Path:
         if not (d / "summary.json").is_file():
             raise ConfigError(f"{d}: not a run folder (needs the log and summary.json of `tdpa sim`)")
         log = load(d)
-        if "q_m" not in log:
+        if TELEOP_MARKER not in log:
             raise ConfigError(f"{d}: not a tele-operation run (its log has no q_m); plot it with run_figure")
         step = max(1, -(-len(log["t"]) // PLOT_ROWS))
         runs.append(({k: np.asarray(v[::step]) for k, v in log.items()}, _sim_summary(d / "summary.json")))

@@ -136,3 +136,4 @@ def _fields(records: tuple[type, ...]) -> dict[str, tuple[int | str, ...]]:
 FIELDS: dict[str, tuple[int | str, ...]] = _fields(RECORDS)
 TELEOP_FIELDS: dict[str, tuple[int | str, ...]] = _fields(TELEOP_RECORDS)
 SCHEMAS: dict[str, dict[str, tuple[int | str, ...]]] = {"cloud": FIELDS, "teleop": TELEOP_FIELDS}
+TELEOP_MARKER = MasterRecord._fields[0]  # a field only the tele-operation schema has: a log with it is one

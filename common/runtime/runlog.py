@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import ConfigError, EnvironmentFailure
-from common.runtime.records import FIELDS, SCHEMAS
+from common.runtime.records import FIELDS, SCHEMAS, TELEOP_MARKER
 
 LOG_DIR = "log"  # a run folder's log, one file per field
 FLUSH_EVERY_ROWS = 100  # rows per append: what a kill -9 may lose at most (0.1 s at 1 kHz)
@@ -124,7 +124,7 @@ def _log_dir(path: Path) -> Path | None:
 
 def _load_columns(folder: Path) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {}
-    fields = SCHEMAS["teleop"] if (folder / "q_m.npy").is_file() else FIELDS  # the topology's schema
+    fields = SCHEMAS["teleop"] if (folder / f"{TELEOP_MARKER}.npy").is_file() else FIELDS  # the topology's schema
     for name in fields:
         path = folder / f"{name}.npy"
         if not path.is_file():
@@ -135,6 +135,12 @@ def _load_columns(folder: Path) -> dict[str, np.ndarray]:
             raise ConfigError(f"{path}: not a readable .npy file ({exc})") from None
     rows = min(len(a) for a in arrays.values())  # a kill between two fields' appends: the rows all hold
     return {name: a[:rows] for name, a in arrays.items()}
+
+
+def teleop_log(path: str | Path) -> bool:
+    """Whether ``path`` (a run folder or its log folder) holds a tele-operation log, from its files alone."""
+    folder = _log_dir(Path(path))
+    return folder is not None and (folder / f"{TELEOP_MARKER}.npy").is_file()
 
 
 def load(path: str | Path) -> dict[str, np.ndarray]:
