@@ -182,10 +182,11 @@ class OperatorCore:
         self.seq += 1
         return OperatorStep(tau, [out], pkt is not None, settled)
 
-    def record(self, q: np.ndarray, dq: np.ndarray, tau_h: np.ndarray, e_h: float) -> MasterRecord:
-        """This cycle's record, with the master's state and the human's torque [N·m] and energy [J]."""
+    def record(self, q: np.ndarray, dq: np.ndarray, tau_h: np.ndarray, tau_h_hat: np.ndarray, e_h: float) -> MasterRecord:
+        """This cycle's record, with the master's state, the human's torque and its estimate [N·m] and the
+        human's energy [J]."""
         p = self.port
-        return MasterRecord(q, dq, self.tau, tau_h, e_h, self.q_sr, MODE_CODE[self.mode], self.channel.value, p.coef,
+        return MasterRecord(q, dq, self.tau, tau_h, tau_h_hat, e_h, self.q_sr, MODE_CODE[self.mode], self.channel.value, p.coef,
                             p.e_in, p.e_out, p.e_diss, p.w)
 
     def _ack(self, pkt: SlavePacket) -> OperatorSwitch | None:

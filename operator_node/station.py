@@ -29,7 +29,8 @@ class StationStep(NamedTuple):
 
 class OperatorStation:
     """``scenario``'s master (``teleop.master_model``), human (``teleop.human``) and core; ``security``,
-    ``session``: the core's packet authentication and session id; ``n_dof``: the slave's joints, checked
+    ``session``: the core's packet authentication and session id (``teleop.master_observer`` estimates the hand's
+    torque); ``n_dof``: the slave's joints, checked
     against the master's when given (a slave of another count refuses the master's packets anyway: the
     joints are in the configuration digest)."""
 
@@ -42,6 +43,7 @@ class OperatorStation:
         n_dof = self.plant.n
         self.core = OperatorCore.from_scenario(scenario, n_dof, security, session)
         self.human = Human(t.human, n_dof, scenario.scenario.ts_s)
+        self.observer = t.master_observer.build(scenario.observer_arm(master=True), scenario.scenario.ts_s)
         self.pending = list(t.switch)  # the scripted requests still to make
 
     def request(self, mode: Mode | str, t_s: float) -> bool:
@@ -58,6 +60,7 @@ class OperatorStation:
         plant = self.plant
         plant.sense()
         q, dq = plant.q, plant.dq
+        tau_h_hat = self.observer.estimate(q, dq, plant.applied)  # of the hand, from the motors' last torque
         while self.pending and self.pending[0].t <= t_s:
             self.request(self.pending.pop(0).mode, t_s)
         step = self.core.step(now_ns=now_ns, inbox=inbox, q=q, dq=dq)
@@ -66,7 +69,7 @@ class OperatorStation:
         tau_h = self.human.step(t_s, q, dq)
         plant.push(tau_h)
         plant.apply(step.tau)
-        return StationStep(step.outbox, self.core.record(q, dq, tau_h, self.human.energy_J))
+        return StationStep(step.outbox, self.core.record(q, dq, tau_h, tau_h_hat, self.human.energy_J))
 
     def figures(self) -> dict:
         """The master's limits and the human's energy [J], for a summary."""

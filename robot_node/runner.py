@@ -66,6 +66,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
     limit past which logging stops, never control).
     """
     plant = MujocoPlant.from_scenario(scenario)
+    observer = scenario.observer.build(scenario.observer_arm(), scenario.scenario.ts_s)
     session_id = new_session_id()
     teleop = scenario.teleop.enabled  # the slave station of a tele-operation (robot_node/slave.py)
     core = (SlaveCore.from_scenario(scenario, security, session_id) if teleop
@@ -131,6 +132,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             inbox = endpoint.receive_all()
             plant.sense()
             q, dq = plant.q, plant.dq
+            tau_hat = observer.estimate(q, dq, plant.applied)  # from the torque that brought the arm here
             if teleop:
                 step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_int=tau_int)
             else:
@@ -147,7 +149,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 if core.recorded:
                     part.row((now - t0) * 1e-9, now * 1e-9, q=q, dq=dq, tau_int=step.record.tau_int)
                 tau_int = plant.interaction_torque()
-            recorder.row((now - t0) * 1e-9, now * 1e-9, PlantRecord(q, dq, tau, x_r, plant.contact_force()),
+            recorder.row((now - t0) * 1e-9, now * 1e-9, PlantRecord.of(plant, q, dq, tau, x_r, tau_hat),
                          step.record)
             if core.session_cycle >= 0:
                 success.add(step.fresh)

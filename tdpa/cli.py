@@ -239,7 +239,7 @@ def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[st
 
     if not rtts and not presets:
         raise click.UsageError("give --rtt-ms and/or --presets")
-    load_scenario(scenario, overrides=list(overrides))  # fail fast, before any process starts
+    _networked(load_scenario(scenario, overrides=list(overrides)))  # fail fast, before any process starts
     out = out or Path("runs") / f"sweep-{Path(scenario).stem}"
     points = [(rtt, "") for rtt in rtts] + [(preset_rtt_ms(p), p) for p in presets]
     specs = [RunSpec(scenario, rtt, v, s, tuple(overrides), scheme, preset) for rtt, preset in points
@@ -259,6 +259,75 @@ def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[st
     click.echo("wrote " + ", ".join(str(f) for f in files))
 
 
+def _blur(ctx: click.Context, param: click.Parameter, value: str) -> float | str:
+    if value == "auto":
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        raise click.BadParameter(f"'{value}' is neither a number nor 'auto'") from None
+
+
+@main.command(epilog="""\b
+Examples:
+  tdpa sim planar-excite --out runs/planar-excite
+  tdpa identify runs/planar-excite --out models/planar.npz
+  tdpa sim fr3-excite --seed 1 --out runs/fr3-excite-1
+  tdpa identify runs/fr3-excite --validate runs/fr3-excite-1 --decentralize diag --out models/fr3.npz""")
+@click.argument("run_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, exists=True, path_type=Path))
+@click.option("--rules", type=click.IntRange(min=2), default=9, show_default=True, help="Rules per joint (clusters).")
+@click.option("--fuzzifier", "m", type=click.FloatRange(min=1.0, min_open=True), default=1.25, show_default=True,
+              help="The clustering's fuzziness m > 1.")
+@click.option("--blur-mu", default="0.1", show_default=True, callback=_blur, metavar="NUMBER|auto",
+              help="The membership blur radius Δμ in [0, 1], or auto: what projecting the clusters onto x moved.")
+@click.option("--blur-y", default="auto", show_default=True, callback=_blur, metavar="NUMBER|auto",
+              help="The output blur radius Δy [N·m], or auto: the 95 % quantile of the type-1 fit's error.")
+@click.option("--decentralize", type=click.Choice(["rga", "diag", "full"]), default="rga", show_default=True,
+              help="The crisp model's M, C, D: the RGA-scaled diagonals (falls back to diag, with a warning, when "
+                   "the RGA is unusable), the diagonals, or whole.")
+@click.option("--holdout", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.2,
+              show_default=True, help="The share at the end of each run held out for the report.")
+@click.option("--validate", multiple=True, type=click.Path(file_okay=False, exists=True, path_type=Path),
+              help="A run held out whole (another trajectory), reported apart. Repeatable.")
+@click.option("--model", "model_path", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="The arm's MJCF (default: the one the first run's summary names).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the clustering's first centres.")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="The model file (.npz); its report goes beside it as .report.json.")
+def identify(run_dirs: tuple[Path, ...], rules: int, m: float, blur_mu: float | str, blur_y: float | str,
+             decentralize: str, holdout: float, validate: tuple[Path, ...], model_path: Path | None, seed: int,
+             out: Path) -> None:
+    """Identify the interval type-2 T-S fuzzy model of an arm from the logs of free-space runs (RUN_DIR...).
+
+    Per joint: Gustafson-Kessel clustering of (q̈_a, q̇_a, q_a, τ_a), the memberships projected onto x, the
+    blur, a weighted least-squares fit per rule on every joint's (q̈, q̇, q) (docs/FUZZY.md). Writes OUT and
+    OUT's .report.json: the held-out normalised RMS error per joint against one linear model (c = 1) and the
+    rigid-body model, the interval's coverage, the decentralised model's error. Deterministic for a seed.
+    """
+    import warnings
+
+    from tdpa.identify import run_identify
+    from tdpa.report import identify_lines
+
+    tty = sys.stderr.isatty()
+
+    def progress(joint: int, joints: int, iteration: int) -> None:  # one line per joint, redrawn on a terminal
+        if iteration == 0 or tty:
+            click.echo(f"{chr(13) if tty else ''}clustering joint {joint + 1}/{joints}: iteration {iteration + 1}",
+                       err=True, nl=not tty)
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = run_identify(list(run_dirs), out, model_path=model_path, holdout=holdout, validate=list(validate),
+                              rules=rules, m=m, blur_mu=blur_mu, blur_y=blur_y, decentralize=decentralize, seed=seed,
+                              on_progress=progress)
+    if tty:
+        click.echo("", err=True)
+    for w in caught:
+        click.echo(f"warning: {w.message}", err=True)
+    click.echo(identify_lines(report))
+
+
 @main.command(epilog="""\b
 Examples:
   tdpa sim fr3-circle --variant baseline,modified --out runs/fig8
@@ -276,15 +345,18 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
     file teleop.png): the master's, the slave's and the replay's joints with the autonomous bands and
     the mode requests; the torques and the contact force; both PCs' coefficients; the energies.
     """
-    from common.runtime.runlog import teleop_log
-    from tdpa.plots import run_figure, teleop_figure
+    from common.runtime.runlog import log_schema
+    from tdpa.plots import excite_figure, run_figure, teleop_figure
 
-    teleop = [teleop_log(d) for d in run_dirs]  # each figure checks its folders itself
-    if any(teleop) and not all(teleop):
-        raise ConfigError("tdpa plot: tele-operation runs and cloud runs do not share a figure; plot them apart")
-    name = "teleop.png" if all(teleop) else "fig8.png"
+    schemas = {log_schema(d) for d in run_dirs}  # each figure checks its folders itself
+    if len(schemas) > 1:
+        raise ConfigError(f"tdpa plot: runs of different kinds ({', '.join(sorted(schemas))}) do not share a figure; "
+                          "plot them apart")
+    schema = schemas.pop()
+    name = {"teleop": "teleop.png", "excite": "excite.png"}.get(schema, "fig8.png")
     out = out or (run_dirs[0] / name if len(run_dirs) == 1 else Path(name))
-    click.echo(f"wrote {(teleop_figure if all(teleop) else run_figure)(list(run_dirs), out)}")
+    figure = {"teleop": teleop_figure, "excite": excite_figure}.get(schema, run_figure)
+    click.echo(f"wrote {figure(list(run_dirs), out)}")
 
 
 @main.command(epilog="""\b
@@ -341,7 +413,15 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
 
 def _node_scenario(scenario: str, overrides: tuple[str, ...]):
     # a node's run length is --duration; scenario.duration_s (the simulated time) plays no part here
-    return load_scenario(scenario, overrides=list(overrides))
+    return _networked(load_scenario(scenario, overrides=list(overrides)))
+
+
+def _networked(sc):
+    """``sc``, unless it is an identification run, which has no network to run over (lockstep only)."""
+    if sc.excitation.enabled:
+        raise ConfigError(f"{sc.scenario.name} is an identification run ([excitation]): it runs in lockstep only, "
+                          f"tdpa sim {sc.scenario.name}")
+    return sc
 
 
 _NODE_EPILOG = """\b
@@ -632,7 +712,7 @@ def run(scenario: str, duration: float, netem_spec: str | None, delay_backend: s
     from tdpa.report import run_report
 
     sets = [*overrides, f"scenario.duration_s={duration!r}"]
-    sc = load_scenario(scenario, overrides=sets)  # fail here, not in three children
+    sc = _networked(load_scenario(scenario, overrides=sets))  # fail here, not in three children
     if netem_spec:
         parse_spec(netem_spec)
     if key_file is not None or insecure:

@@ -14,7 +14,10 @@ Per iteration, with memberships ``U`` (c, N) whose columns sum to 1 and the fuzz
 
 The objective ``J = Σ_ik u_ik^m D²_ik`` does not increase from one iteration to the next without the
 regularisation (each step minimises J in its own variables under the volume constraint); the result
-keeps its history. Deterministic for a seed: the first memberships are drawn from it.
+keeps its history. Deterministic for a seed: the first centres are k-means++ picks among the samples (Arthur
+and Vassilvitskii), drawn from it, and the first memberships their fuzzy c-means memberships. Random first
+memberships, the textbook start, put every centre near the data's mean; in the 28 dimensions of the FR3's
+samples the clusters never part from there (every rule the same model, measured).
 """
 
 from __future__ import annotations
@@ -49,6 +52,32 @@ def _regularised(F: np.ndarray, data_cov: np.ndarray, gamma: float, beta: float)
     return (V * w[:, None, :]) @ np.swapaxes(V, -1, -2)
 
 
+def _initial_memberships(X: np.ndarray, c: int, m: float, rng: np.random.Generator) -> np.ndarray:
+    """Fuzzy c-means memberships (c, N) of the samples to ``c`` k-means++ centres picked among them."""
+    centres = [X[rng.integers(len(X))]]
+    d2 = ((X - centres[0]) ** 2).sum(axis=1)
+    for _ in range(c - 1):
+        total = d2.sum()
+        pick = rng.choice(len(X), p=d2 / total) if total > 0 else rng.integers(len(X))
+        centres.append(X[pick])
+        d2 = np.minimum(d2, ((X - X[pick]) ** 2).sum(axis=1))
+    D2 = ((X[None, :, :] - np.asarray(centres)[:, None, :]) ** 2).sum(axis=2)  # (c, N)
+    return _memberships(D2, m)
+
+
+def _memberships(D2: np.ndarray, m: float) -> np.ndarray:
+    """``u_ik = 1 / Σ_j (D²_ik / D²_jk)^(1/(m-1))`` of squared distances D2 (c, N); a sample on a centre
+    belongs to it alone (shared among the centres it sits on)."""
+    zero = D2 <= np.finfo(float).tiny
+    with np.errstate(divide="ignore", invalid="ignore"):  # inf / inf on a centre: set just below
+        inv = D2 ** (-1.0 / (m - 1.0))
+        new = inv / inv.sum(axis=0)
+    hit = zero.any(axis=0)
+    if hit.any():
+        new[:, hit] = zero[:, hit] / zero[:, hit].sum(axis=0)
+    return new
+
+
 def gustafson_kessel(X: np.ndarray, c: int, *, m: float = 2.0, seed: int = 0, tol: float = 1e-6,
                      max_iter: int = 300, gamma: float = 0.0, beta: float = 1e15,
                      on_iteration=None) -> GKResult:
@@ -69,9 +98,7 @@ def gustafson_kessel(X: np.ndarray, c: int, *, m: float = 2.0, seed: int = 0, to
         raise ConfigError("the samples hold values that are not finite")
     if not 0.0 <= gamma < 1.0 or not beta > 1.0:
         raise ConfigError(f"gamma = {gamma} must lie in [0, 1) and beta = {beta} be > 1")
-    rng = np.random.default_rng(seed)
-    U = rng.random((c, N))
-    U /= U.sum(axis=0)
+    U = _initial_memberships(X, c, m, np.random.default_rng(seed))
     data_cov = np.cov(X, rowvar=False).reshape(d, d)
     history: list[float] = []
     converged = False
@@ -85,13 +112,7 @@ def gustafson_kessel(X: np.ndarray, c: int, *, m: float = 2.0, seed: int = 0, to
         A = np.linalg.det(F)[:, None, None] ** (1.0 / d) * np.linalg.inv(F)
         D2 = np.maximum(np.einsum("cki,cij,ckj->ck", diff, A, diff), 0.0)
         history.append(float((W * D2).sum()))  # J at these centres and norms, with the memberships they came from
-        zero = D2 <= np.finfo(float).tiny
-        with np.errstate(divide="ignore"):
-            inv = D2 ** (-1.0 / (m - 1.0))
-        new = inv / inv.sum(axis=0)
-        hit = zero.any(axis=0)  # a sample on a centre belongs to it (shared among centres it sits on)
-        if hit.any():
-            new[:, hit] = zero[:, hit] / zero[:, hit].sum(axis=0)
+        new = _memberships(D2, m)
         moved = float(np.abs(new - U).max())
         U = new
         if on_iteration is not None:

@@ -59,8 +59,13 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     ``log`` says, and ``summary.json`` is written there; without, the rows stay in memory. With faults, the summary's
     ``faults`` lists them with their steps and every node process with its session and events; the
     log's port energies are those of the session the robot process is in (:func:`_session_ports`).
-    A tele-operation scenario (``teleop.enabled``) runs its own loop (tdpa/teleop_lockstep.py).
+    A tele-operation scenario (``teleop.enabled``) runs its own loop (tdpa/teleop_lockstep.py), and so does an
+    identification run (``excitation.enabled``, tdpa/excite_lockstep.py).
     """
+    if scenario.excitation.enabled:
+        from tdpa.excite_lockstep import simulate_excitation
+
+        return simulate_excitation(scenario, out_dir=out_dir, record=record, log=log)
     if scenario.teleop.enabled:
         from tdpa.teleop_lockstep import simulate_teleop
 
@@ -69,6 +74,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     ts, seed = sc.ts_s, sc.seed
     plant = MujocoPlant.from_scenario(scenario)
     check_timestep(plant, ts, "model")
+    observer = scenario.observer.build(scenario.observer_arm(), ts)
     # authenticated as in the real runtime, with a key made from the seed and fixed session ids (deterministic);
     # a restarted node gets the next id of its parity (robots odd, clouds even)
     security = lockstep_security(seed)
@@ -118,6 +124,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         if r_state != DEAD:  # a dead robot's arm stands still in its brakes
             plant.sense()
         q, dq = plant.q, plant.dq
+        tau_hat = observer.estimate(q, dq, plant.applied)  # from the torque that brought the arm here
         speed = math.sqrt(dq.dot(dq))
         if not (speed <= speed_limit and math.isfinite(q.dot(q))):
             diverged_reason = f"joint speed |dq_r| = {speed:.3g} rad/s > {speed_limit:g}" if speed > speed_limit \
@@ -150,7 +157,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         else:  # every node's record, even of a process that did not step (what it holds), with the session's ports
             rp, cp = _session_ports(robot, cloud, robots, clouds)
             r_rec, c_rec = robot.record(rp), cloud.record(cp)
-        recorder.row(k * ts, k * ts, PlantRecord(q, dq, tau, x_r, plant.contact_force()), r_rec, c_rec,
+        recorder.row(k * ts, k * ts, PlantRecord.of(plant, q, dq, tau, x_r, tau_hat), r_rec, c_rec,
                      E_obs=rp.energy + cp.energy)
         recorder.due()
         if on_step is not None:

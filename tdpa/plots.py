@@ -209,6 +209,45 @@ def teleop_figure(run_dirs: list[Path], path: Path) -> Path:
     return _teleop_columns(runs, path)
 
 
+def excite_figure(run_dirs: list[Path], path: Path) -> Path:
+    """Identification runs (docs/FUZZY.md), a column per ``tdpa sim`` folder of an excitation preset, over t [s]:
+    the joints q_r [rad] and the PD's targets (dashed); the applied torque tau_applied [N·m]; and the external
+    torque, the known push plus the contact torque, with the observer's estimate tau_ext_hat (dashed) when the
+    run had one. Per joint up to three joints, else the norms. Drawn from every n-th row, at most PLOT_ROWS."""
+    runs = []
+    for d in run_dirs:
+        log = load(d)
+        if "q_target" not in log:
+            raise ConfigError(f"{d}: not an identification run (its log has no q_target)")
+        step = max(1, -(-len(log["t"]) // PLOT_ROWS))
+        runs.append((d, {k: np.asarray(v[::step]) for k, v in log.items()}))
+    fig, axes = plt.subplots(3, len(runs), figsize=(6 * len(runs), 8), sharex="col", squeeze=False)
+
+    def lines(ax, t, solid, dashed, label: str, unit: str) -> None:
+        per = solid.shape[1] <= 3
+        for j, (a, b) in enumerate(zip(solid.T, dashed.T) if per else [(np.linalg.norm(solid, axis=1),
+                                                                         np.linalg.norm(dashed, axis=1))]):
+            (h,) = ax.plot(t, a, lw=1, label=f"{label} {j + 1}" if per else f"|{label}|")
+            if np.isfinite(b).any():
+                ax.plot(t, b, "--", lw=1, color=h.get_color())
+        ax.set_ylabel(unit)
+        ax.legend(fontsize=7, loc="upper right")
+
+    for col, (d, a) in enumerate(runs):
+        t = a["t"]
+        top, mid, low = axes[:, col]
+        top.set_title(str(d), fontsize=8)
+        lines(top, t, a["q_r"], a["q_target"], "q", "joints [rad]")
+        lines(mid, t, a["tau_applied"], np.full_like(a["tau_applied"], np.nan), "τ", "applied [N·m]")
+        lines(low, t, a["tau_push"] + a["tau_ext_true"], a["tau_ext_hat"], "τ_ext", "external [N·m] (- - estimate)")
+        low.set_xlabel("t [s]")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def real_teleop_figure(out: Path, path: Path) -> Path:
     """:func:`teleop_figure` of a ``tdpa run`` of a tele-operation preset, from OUT/robot's and OUT/operator's
     logs merged on the host clock (:func:`tdpa.merge.merged_sample`) and OUT/summary.json's figures."""

@@ -13,6 +13,13 @@ def figure(s: dict[str, Any], key: str) -> Any:
 def one_line(s: dict[str, Any]) -> str:
     """One line for one run."""
     state = "stable" if s["stable"] else f"UNSTABLE ({s['diverged']}) at {s['sim_time_s']:.3f} s"
+    if s.get("topology") == "excite":
+        rms = ", ".join(f"{v:.4f}" for v in s["tracking_rms_rad"])
+        observer = ("" if s["observer"]["name"] == "none" else "observer rms error "
+                    + ", ".join(f"{v:.3f}" for v in s["observer"]["rms_error_nm"]) + " N·m; ")
+        return (f"{s['scenario']} [excitation] seed {s['seed']}: {state}; tracking rms {rms} rad; contact in "
+                f"{s['contact_steps']} steps, torque limit in {s['robot']['torque_saturated_steps']}; {observer}"
+                f"{s['sim_time_s']:.1f} s simulated in {s['wall_s']:.2f} s ({s['realtime_factor']:.0f}x real time)")
     passive = "passivity ok" if s["passivity_ok"] else "passivity VIOLATED"
     if s.get("topology") == "teleop":
         return f"{s['scenario']} [{s['variant']}] seed {s['seed']}: {state}, {passive}; " + teleop_line(s)
@@ -177,4 +184,27 @@ def run_report(out, run: dict[str, Any]) -> str:
                          f"{x['delay_ms']['p50']:.2f}/{x['delay_ms']['p99']:.2f}/{x['delay_ms']['max']:.2f} ms; "
                          f"release lateness p99 {x['release_lateness_us']['p99']:.0f} us")
     lines.append(f"  -> {out / 'summary.json'}")
+    return "\n".join(lines)
+
+
+def _joints(values: list[float]) -> str:
+    return ", ".join(f"{v:.3f}" for v in values)
+
+
+def identify_lines(r: dict[str, Any]) -> str:
+    """``tdpa identify``'s report (tdpa/identify.py) in a few lines: per joint, the held-out normalised RMS errors."""
+    lines = [f"{r['samples']} samples, {r['held_out']} held out; normalised RMS error per joint (held out):",
+             f"  fuzzy (type-2)   {_joints(r['nrmse'])}",
+             f"  type-1           {_joints(r['nrmse_type1'])}",
+             f"  linear (c = 1)   {_joints(r['nrmse_linear'])}",
+             f"  rigid body       {_joints(r['nrmse_rbd'])}",
+             f"  decentralised    {_joints(r['nrmse_decentralized'])} ({r['decentralize']}, asked "
+             f"{r['decentralize_asked']}; cond(D) {r['D_condition']:.3g})",
+             f"interval: covers {r['interval_coverage'] * 100:.1f} % of the held-out samples, mean width "
+             f"{_joints(r['interval_width_mean_nm'])} N·m; clustering objective "
+             f"{'monotone' if r['gk_objective_monotone'] else 'NOT monotone'}; crisp M, C, D, E in "
+             f"{r['crisp_us_per_call']:.0f} µs a call"]
+    for v in r["validation"]:
+        lines.append(f"validation {v['source']}: fuzzy {_joints(v['nrmse'])}; rigid body {_joints(v['nrmse_rbd'])}")
+    lines.append(f"wrote {r['model']} (sha256 {r['model_sha256'][:16]}) and {r['report']}")
     return "\n".join(lines)

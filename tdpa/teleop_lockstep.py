@@ -45,6 +45,7 @@ def simulate_teleop(scenario: Scenario, *, up: LinkModel | None = None, down: Li
     ts, seed = sc.ts_s, sc.seed
     plant = MujocoPlant.from_scenario(scenario)
     check_timestep(plant, ts, "model")
+    observer = scenario.observer.build(scenario.observer_arm(), ts)
     security = lockstep_security(seed)
     slave = SlaveCore.from_scenario(scenario, security, session=1)
     if slave.n != plant.n:
@@ -67,6 +68,7 @@ def simulate_teleop(scenario: Scenario, *, up: LinkModel | None = None, down: Li
         now, t = k * ts_ns, k * ts
         plant.sense()
         q, dq = plant.q, plant.dq
+        tau_hat = observer.estimate(q, dq, plant.applied)  # from the torque that brought the arm here
         master = station.plant.data
         for who, speed, pos in (("slave", math.sqrt(dq.dot(dq)), q), ("master", float(np.linalg.norm(master.qvel)),
                                                                       master.qpos)):
@@ -92,7 +94,7 @@ def simulate_teleop(scenario: Scenario, *, up: LinkModel | None = None, down: Li
         if recorder is None:
             continue
         e_obs = math.nan if raw else slave.port.energy + station.core.port.energy  # raw: no ports to observe
-        recorder.row(t, t, PlantRecord(q, dq, ss.tau, x, plant.contact_force()), ss.record, st.record, E_obs=e_obs)
+        recorder.row(t, t, PlantRecord.of(plant, q, dq, ss.tau, x, tau_hat), ss.record, st.record, E_obs=e_obs)
         recorder.due()
         if on_step is not None:
             on_step(k, slave, station)

@@ -89,5 +89,6 @@ def test_bad_variant_is_a_usage_error(runner) -> None:
 def test_presets_lists_the_bundled_scenarios(runner) -> None:
     res = runner.invoke(main, ["presets"])
     names = [line.split()[0] for line in res.output.splitlines()]
-    assert res.exit_code == 0 and names == ["fr3-circle", "fr3-teleop", "planar-fig5", "planar-sharp", "planar-teleop",
-                                           "planar-teleop-sharp", "planar-teleop-wall"]
+    assert res.exit_code == 0 and names == ["fr3-circle", "fr3-excite", "fr3-teleop", "master-excite", "planar-excite",
+                                           "planar-fig5", "planar-sharp", "planar-teleop", "planar-teleop-sharp",
+                                           "planar-teleop-wall"]

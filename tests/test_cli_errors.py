@@ -16,7 +16,7 @@ import pytest
 from common.runtime.recorder import Recorder
 from tdpa.cli import main
 
-INPUTS = {"run_dirs", "key_file", "check"}  # path parameters a command reads
+INPUTS = {"run_dirs", "key_file", "check", "validate", "model_path"}  # path parameters a command reads
 OUTPUTS = {"out", "file"}  # path parameters a command writes
 
 
@@ -42,6 +42,7 @@ def _valid(tmp: Path, key: Path, run: Path) -> dict[tuple[str, ...], dict[str, s
         ("config-doc",): {},
         ("sweep",): {"scenario": "planar-fig5", "rtts": "0", "jobs": "1", "out": str(tmp / "sweep")},
         ("plot",): {"run_dirs": str(run), "out": str(tmp / "fig8.png")},
+        ("identify",): {"run_dirs": str(run), "out": str(tmp / "model.npz")},
         ("bench",): {"what": "lockstep", "out": str(tmp / "bench")},
         ("robot",): node,
         ("cloud",): node,

@@ -40,13 +40,17 @@ def test_every_key_of_every_table_is_documented() -> None:
     from common.channel.wave import WaveConfig
     from common.config.human import HumanConfig, ScriptSegment
     from common.config.teleop import ModeSwitchSection, TeleopSection, TrackerSection
+    from common.config.excitation import ExcitationSection
+    from common.config.observer import ObserverSection
     from common.control.computed_torque import ComputedTorqueConfig
+    from common.control.disturbance_observer import DisturbanceObserverConfig
 
     found = {t.cls for t in tables()}
     assert found == {Scenario, ScenarioSection, RobotSection, ControllerSection,
                      CartesianImpedanceConfig, CartesianPDConfig, ReferenceSection, TdpaSection,
                      EnergyConfig, WaveConfig, LinkSection, FaultSection, TeleopSection, ModeSwitchSection,
-                     TrackerSection, ComputedTorqueConfig, HumanConfig, ScriptSegment}
+                     TrackerSection, ComputedTorqueConfig, HumanConfig, ScriptSegment, ExcitationSection,
+                     ObserverSection, DisturbanceObserverConfig}
     for table in tables():
         for f in table.keys:
             for item in ("unit", "valid", "meaning"):
@@ -58,7 +62,9 @@ def test_every_key_of_every_table_is_documented() -> None:
                         "## `[tdpa.energy]`", "## `[tdpa.wave]`", "## `[netem.up]` / `[netem.down]`",
                         "## `[[faults]]`", "## `[teleop]`", "## `[[teleop.switch]]`", "## `[teleop.tracker]`",
                         '## `[teleop.tracker]` with `name = "computed_torque"`', "## `[teleop.human]`",
-                        "## `[[teleop.human.script]]`"]
+                        "## `[[teleop.human.script]]`", "## `[teleop.master_observer]`",
+                        '## `[teleop.master_observer]` with `name = "disturbance"`', "## `[excitation]`",
+                        "## `[observer]`", '## `[observer]` with `name = "disturbance"`']
 
 
 def test_choices_come_from_their_constants() -> None:

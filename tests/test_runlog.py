@@ -14,14 +14,14 @@ import pytest
 from common.config.load import load_scenario
 from common.errors import ConfigError, LocalError
 from common.runtime.recorder import LogOptions, Recorder
-from common.runtime.records import FIELDS, PlantRecord
+from common.runtime.records import FIELDS, LATER_FIELDS, PlantRecord
 from common.runtime.runlog import LOG_DIR, ColumnWriter, load, rows_of
 from tdpa.lockstep import simulate
 
 
 def _plant(k: int) -> PlantRecord:
     return PlantRecord(np.array([k, -k], dtype=float), np.zeros(2), np.full(2, 0.5 * k), np.array([k, 1.0, 2.0]),
-                       float(k))
+                       float(k), np.full(2, 0.25 * k), np.zeros(2), np.zeros(2))
 
 
 def _record(recorder: Recorder, rows: range) -> None:
@@ -88,7 +88,7 @@ signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
 rec = Recorder(2, folder={str(tmp_path)!r}, options=LogOptions(chunk_rows=50))
 for k in range(5000):
-    rec.row(k * 1e-3, 0.0, PlantRecord(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(3), float(k)))
+    rec.row(k * 1e-3, 0.0, PlantRecord(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(3), float(k), *[np.zeros(2)] * 3))
     rec.due()
 rec.close()
 print(rec.on_disk, rec.failed)
@@ -149,5 +149,7 @@ def test_a_corrupt_or_foreign_log_is_a_config_error_naming_the_file(tmp_path) ->
 
 
 def test_a_log_npz_of_an_earlier_version_is_still_read(tmp_path) -> None:
-    np.savez(tmp_path / "log.npz", **{name: np.arange(4.0) for name in FIELDS})
+    # without the fields added since (LATER_FIELDS), which read as NaN
+    np.savez(tmp_path / "log.npz", **{name: np.arange(4.0) for name in FIELDS if name not in LATER_FIELDS})
     assert len(load(tmp_path)["t"]) == 4 and len(load(tmp_path / "log.npz")["W1"]) == 4
+    assert np.isnan(load(tmp_path)["tau_applied"]).all()

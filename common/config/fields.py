@@ -36,3 +36,10 @@ def positive(value: float, key: str, *, allow_zero: bool = False) -> None:
     """Raise ConfigError unless ``value`` is finite and > 0 (>= 0 with ``allow_zero``)."""
     if not (value >= 0 if allow_zero else value > 0) or not np.isfinite(value):
         raise ConfigError(f"{key} = {value} must be {'>= 0' if allow_zero else '> 0'} and finite")
+
+
+def per_joint(values: tuple[float, ...], key: str, n: int) -> np.ndarray:
+    """A key's values (1 or ``n`` of them) as shape (n,); a ConfigError naming ``key`` otherwise."""
+    if len(values) not in (1, n):
+        raise ConfigError(f"{key} needs 1 value or one per joint ({n}), got {len(values)}")
+    return np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy()

@@ -80,5 +80,6 @@ def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: l
             _set(tree, key, value)
     if seed is not None:
         _set(tree, ["scenario", "seed"], seed)
-    scenario = build(Scenario, tree)
-    return dataclasses.replace(scenario, source=str(path))
+    scenario = dataclasses.replace(build(Scenario, tree), source=str(path))
+    scenario.check_observers()
+    return scenario

@@ -17,10 +17,14 @@ import numpy as np
 from common.errors import ConfigError, EnvironmentFailure, LocalError
 from common.channel import SCHEMES as CHANNEL_SCHEMES
 from common.control.controller import controllers
+from common.control.dynamics import Arm
+from common.physics.fuzzy_model import FuzzyModel
 from common.config.build import build_plugin
+from common.config.excitation import ExcitationSection
 from common.config.faults import FaultSection
 from common.config.fields import choice, doc, one_of, positive
 from common.config.netem import NetemSection
+from common.config.observer import ObserverSection
 from common.config.tdpa import CUSTOM, VARIANTS, TdpaSection, variant_of
 from common.config.teleop import TeleopSection
 
@@ -161,6 +165,8 @@ class Scenario:
     netem: NetemSection = field(default_factory=NetemSection)
     faults: tuple[FaultSection, ...] = ()
     teleop: TeleopSection = field(default_factory=TeleopSection)
+    excitation: ExcitationSection = field(default_factory=ExcitationSection)
+    observer: ObserverSection = field(default_factory=ObserverSection)
     variant: str = field(default="modified", init=False, metadata=doc(
         "—", one_of(VARIANTS), "Named [tdpa] switches (table below) that fill the ones the file's [tdpa] "
         "leaves out; `--variant` sets them over the file's instead. A run reports the variant its switches "
@@ -174,6 +180,8 @@ class Scenario:
         if missing:
             raise ConfigError(f"tdpa.scheme = '{self.tdpa.scheme}' needs the controller's {', '.join(missing)}, "
                               f"which controller '{plugin.name}' does not provide")
+        if self.teleop.enabled and self.excitation.enabled:
+            raise ConfigError("teleop.enabled and excitation.enabled: a scenario runs one of them")
         if self.teleop.enabled and self.teleop.channel == "wave" and self.tdpa.scheme != "wave":
             raise ConfigError(f"teleop.channel = 'wave' needs tdpa.scheme = 'wave', got '{self.tdpa.scheme}'")
         if self.tdpa.drift_compensation:
@@ -201,6 +209,30 @@ class Scenario:
             if c.is_file() or c.is_dir():  # a recording.npz, or a real run's recording.part folder
                 return c.resolve()
         raise ConfigError(f"teleop.replay_file = '{name}' not found")
+
+    def observer_arm(self, master: bool = False) -> Arm:
+        """The arm the robot's (or, with ``master``, the master's) observer runs on: its MJCF and its fuzzy model
+        file, if the observer names one (relative to the config's folder, else the working directory)."""
+        section = self.teleop.master_observer if master else self.observer
+        mjcf = self.master_path() if master else self.model_path()
+        name = getattr(section.params, "fuzzy_model", "")
+        if not name:
+            return Arm(mjcf)
+        given = Path(name).expanduser()
+        candidates = [given] if given.is_absolute() else [
+            *([Path(self.source).parent / given] if self.source else []), Path.cwd() / given]
+        key = f"{'teleop.master_observer' if master else 'observer'}.fuzzy_model"
+        for c in candidates:
+            if c.is_file():
+                return Arm(mjcf, c.resolve())
+        raise ConfigError(f"{key} = '{name}' not found")
+
+    def check_observers(self) -> None:
+        """A ConfigError now, not at 1 kHz, if an observer's fuzzy model is another arm's (or no model at all)."""
+        for master in (False, True) if self.teleop.enabled else (False,):
+            arm = self.observer_arm(master)
+            if arm.fuzzy is not None:
+                FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest())
 
     def scene_path(self) -> Path:
         """The MJCF that MuJoCo loads: ``robot.scene``, or the model when empty."""

@@ -11,8 +11,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from common.config.build import build_plugin
-from common.config.fields import choice, doc, one_of, positive
+from common.config.fields import choice, doc, one_of, per_joint, positive
 from common.config.human import HumanConfig
+from common.config.observer import ObserverSection
 from common.control.mode import LinkLossPolicy, Mode
 from common.control.tracker import TRACKERS
 from common.errors import ConfigError, LocalError
@@ -125,6 +126,8 @@ class TeleopSection:
         "—", "a table", "The slave's joint-space tracker (below)."))
     human: HumanConfig = field(default_factory=HumanConfig, metadata=doc(
         "—", "a table", "The simulated human at the master (below)."))
+    master_observer: ObserverSection = field(default_factory=ObserverSection, metadata=doc(
+        "—", "a table", "The master's torque observer, of the human's torque (as [observer])."))
 
     def __post_init__(self) -> None:
         choice(self.channel, CHANNELS, "channel")
@@ -150,8 +153,5 @@ class TeleopSection:
 
     def per_joint(self, key: str, n: int) -> np.ndarray:
         """The values of ``key`` (1 or n of them) as shape (n,)."""
-        values = getattr(self, key)
-        if len(values) not in (1, n):
-            raise ConfigError(f"teleop.{key} needs 1 value or one per joint ({n}), got {len(values)}")
-        return np.broadcast_to(np.asarray(values, dtype=float), (n,)).copy()
+        return per_joint(getattr(self, key), f"teleop.{key}", n)
 

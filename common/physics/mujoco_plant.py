@@ -92,6 +92,7 @@ class MujocoPlant:
         mujoco.mj_forward(m, d)
         self._last_tau = np.zeros(self.n)  # the rate limiter starts from rest
         self._g_step = self.gravity().copy()
+        self.applied = np.zeros(self.n)  # the torque the last step applied, without gravity [N·m]
 
     def brake(self) -> None:
         """The arm held by its brakes, as when the robot's control process dies: at rest where it is,
@@ -155,6 +156,7 @@ class MujocoPlant:
             self.saturated_steps += 1
             total = np.minimum(np.maximum(total, -limit), limit)
             tau = total - self._g_step
+        self.applied = tau
         if tau is not commanded:
             # the energy the limits kept in the channel (> 0) or released beyond the command (< 0)
             self.limiter_energy -= self.ts * self.data.qvel.dot(tau - commanded)
@@ -173,15 +175,21 @@ class MujocoPlant:
         changed: a hand on a master device (MuJoCo's ``qfrc_applied``)."""
         self.data.qfrc_applied[:] = tau_ext
 
-    def interaction_torque(self) -> np.ndarray:
-        """The joint torque the arm applies to its environment through its contacts in the last step
-        [N·m], shape (n,): ``-J_cᵀ f_c`` over the contact rows only (joint limits are not interaction)."""
+    def contact_torque(self) -> np.ndarray:
+        """The external joint torque the environment applied to the arm through its contacts in the last
+        step [N·m], shape (n,): ``J_cᵀ f_c`` over the constraint rows of contact type only, because
+        ``qfrc_constraint`` also holds the joints' dry friction (frictionloss) and their limits."""
         m, d = self.model, self.data
         contact = d.efc_type >= int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
         out = np.zeros(self.n)
         if contact.any():
             mujoco.mj_mulJacTVec(m, d, out, np.where(contact, d.efc_force, 0.0))
-        return -out
+        return out
+
+    def interaction_torque(self) -> np.ndarray:
+        """The joint torque the arm applies to its environment through its contacts in the last step
+        [N·m], shape (n,): ``-J_cᵀ f_c`` (:meth:`contact_torque`, reversed)."""
+        return -self.contact_torque()
 
     def contact_force(self) -> float:
         """Normal force [N] on the tool body's colliding geoms in the last step (after ``apply``)."""

@@ -34,9 +34,19 @@ class PlantRecord(NamedTuple):
 
     q_r: Joints  # robot joints [rad]
     dq_r: Joints  # [rad/s]
-    tau_r: Joints  # the torque applied, without gravity [N·m]
+    tau_r: Joints  # the torque commanded to the plant, without gravity [N·m]
     x_r: Point  # the tool at q_r [m]
     f_contact: float  # normal contact force on the tool after the step [N]
+    tau_applied: Joints  # the torque applied, after the rate limit and the clamp, without gravity [N·m]
+    tau_ext_true: Joints  # the environment's torque on the arm through its contacts, J_cᵀ f_c [N·m]
+    tau_ext_hat: Joints  # the torque observer's estimate of the external torque at q_r [N·m]; NaN without one
+
+    @classmethod
+    def of(cls, plant, q: np.ndarray, dq: np.ndarray, tau: np.ndarray, x: np.ndarray,
+           tau_ext_hat: np.ndarray) -> "PlantRecord":
+        """After ``plant.apply(tau)`` (common.physics.mujoco_plant.MujocoPlant): the state q, dq and tool x
+        sensed before it, what the step applied and met, and the observer's estimate at q, dq."""
+        return cls(q, dq, tau, x, plant.contact_force(), plant.applied, plant.contact_torque(), tau_ext_hat)
 
 
 class RobotRecord(NamedTuple):
@@ -93,6 +103,16 @@ class SlaveRecord(NamedTuple):
     Ws: float
 
 
+class ExciteRecord(NamedTuple):
+    """The excitation core in a cycle (an identification run, robot_node/excitation.py): its joint target
+    and the known external torque the run pushes the arm with (none, or a step or a sine: a human's on a
+    master device, a test torque for an observer)."""
+
+    q_target: Joints  # the joint PD's target [rad]
+    dq_target: Joints  # [rad/s]
+    tau_push: Joints  # the known external torque on the arm (MuJoCo's qfrc_applied) [N·m]
+
+
 class MasterRecord(NamedTuple):
     """The operator station in a cycle: the master device, the human's hand, the mode and the master's
     wave port (``alpha_m``: its PC's coefficient)."""
@@ -101,6 +121,7 @@ class MasterRecord(NamedTuple):
     dq_m: Joints  # [rad/s]
     tau_m: Joints  # the port's torque on the master, without gravity [N·m]
     tau_h: Joints  # the human's torque [N·m]
+    tau_h_hat: Joints  # the master's torque observer's estimate of it [N·m]; NaN without one
     E_h: float  # the energy the human put into the master [J], cumulative
     q_sr: Joints  # the slave's position as last received [rad]
     mode_m: float  # the mode the slave last acknowledged: 0 teleop, 1 autonomous
@@ -115,6 +136,7 @@ class MasterRecord(NamedTuple):
 CLOCK: tuple[str, ...] = ("t", "t_clock")
 RECORDS: tuple[type, ...] = (PlantRecord, RobotRecord, CloudRecord)
 TELEOP_RECORDS: tuple[type, ...] = (PlantRecord, SlaveRecord, MasterRecord)
+EXCITE_RECORDS: tuple[type, ...] = (PlantRecord, ExciteRecord)
 ROBOT_FIELDS: tuple[str, ...] = CLOCK + PlantRecord._fields + RobotRecord._fields  # what the robot node logs
 CLOUD_FIELDS: tuple[str, ...] = CLOCK + CloudRecord._fields  # what the cloud node logs
 
@@ -131,9 +153,15 @@ def _fields(records: tuple[type, ...]) -> dict[str, tuple[int | str, ...]]:
     }
 
 
-# field -> per-cycle shape ("n" = joints), in the log's order: the cloud topology's log, and the tele-operation
-# topology's (its E_obs: both wave ports' energies)
+# field -> per-cycle shape ("n" = joints), in the log's order: the cloud topology's log, the tele-operation
+# topology's (its E_obs: both wave ports' energies) and an excitation run's (no channel: its E_obs is NaN)
 FIELDS: dict[str, tuple[int | str, ...]] = _fields(RECORDS)
 TELEOP_FIELDS: dict[str, tuple[int | str, ...]] = _fields(TELEOP_RECORDS)
-SCHEMAS: dict[str, dict[str, tuple[int | str, ...]]] = {"cloud": FIELDS, "teleop": TELEOP_FIELDS}
+EXCITE_FIELDS: dict[str, tuple[int | str, ...]] = _fields(EXCITE_RECORDS)
+SCHEMAS: dict[str, dict[str, tuple[int | str, ...]]] = {"cloud": FIELDS, "teleop": TELEOP_FIELDS,
+                                                       "excite": EXCITE_FIELDS}
 TELEOP_MARKER = MasterRecord._fields[0]  # a field only the tele-operation schema has: a log with it is one
+EXCITE_MARKER = ExciteRecord._fields[0]  # likewise for an excitation run's
+# fields that logs written before them lack (the loader fills them with NaN): the plant's applied and contact
+# torques and the observers' estimates
+LATER_FIELDS: tuple[str, ...] = ("tau_applied", "tau_ext_true", "tau_ext_hat", "tau_h_hat")

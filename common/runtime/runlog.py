@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from common.errors import ConfigError, EnvironmentFailure
-from common.runtime.records import FIELDS, SCHEMAS, TELEOP_MARKER
+from common.runtime.records import EXCITE_MARKER, FIELDS, LATER_FIELDS, SCHEMAS, TELEOP_MARKER
 
 LOG_DIR = "log"  # a run folder's log, one file per field
 FLUSH_EVERY_ROWS = 100  # rows per append: what a kill -9 may lose at most (0.1 s at 1 kHz)
@@ -122,25 +122,49 @@ def _log_dir(path: Path) -> Path | None:
     return None
 
 
+def schema_of(folder: Path) -> str:
+    """The schema (common.runtime.records.SCHEMAS) of the log in ``folder``, from the field only it has."""
+    for name, marker in (("teleop", TELEOP_MARKER), ("excite", EXCITE_MARKER)):
+        if (folder / f"{marker}.npy").is_file():
+            return name
+    return "cloud"
+
+
 def _load_columns(folder: Path) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {}
-    fields = SCHEMAS["teleop"] if (folder / f"{TELEOP_MARKER}.npy").is_file() else FIELDS  # the topology's schema
+    fields = SCHEMAS[schema_of(folder)]
     for name in fields:
         path = folder / f"{name}.npy"
         if not path.is_file():
+            if name in LATER_FIELDS:
+                continue
             raise ConfigError(f"{folder}: not a tdpa run log (no {name}.npy)")
         try:
             arrays[name] = np.load(path, mmap_mode="r")
         except (OSError, ValueError, SyntaxError) as exc:  # a torn header, or not a .npy at all
             raise ConfigError(f"{path}: not a readable .npy file ({exc})") from None
     rows = min(len(a) for a in arrays.values())  # a kill between two fields' appends: the rows all hold
-    return {name: a[:rows] for name, a in arrays.items()}
+    return _with_later_fields({name: a[:rows] for name, a in arrays.items()})
+
+
+def _with_later_fields(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A log of an earlier version, with the fields it predates (:data:`LATER_FIELDS`) as NaN."""
+    for name in LATER_FIELDS:
+        if name not in arrays and (name != "tau_h_hat" or "tau_h" in arrays):
+            arrays[name] = np.full(arrays["tau_r"].shape, np.nan)
+    return arrays
 
 
 def teleop_log(path: str | Path) -> bool:
     """Whether ``path`` (a run folder or its log folder) holds a tele-operation log, from its files alone."""
+    return log_schema(path) == "teleop"
+
+
+def log_schema(path: str | Path) -> str:
+    """The schema of the log in ``path`` (a run folder or its log folder), from its files alone; "cloud" for a
+    folder without a log (its reader says what is missing)."""
     folder = _log_dir(Path(path))
-    return folder is not None and (folder / f"{TELEOP_MARKER}.npy").is_file()
+    return "cloud" if folder is None else schema_of(folder)
 
 
 def load(path: str | Path) -> dict[str, np.ndarray]:
@@ -165,11 +189,11 @@ def load(path: str | Path) -> dict[str, np.ndarray]:
             arrays = {k: data[k] for k in data.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error):  # a torn or altered archive
         raise ConfigError(f"{path}: a corrupt log.npz") from None
-    missing = [name for name in FIELDS if name not in arrays]
+    missing = [name for name in FIELDS if name not in arrays and name not in LATER_FIELDS]
     if missing:
         raise ConfigError(f"{path}: not a tdpa run log (no {', '.join(missing[:3])}"
                           f"{', ...' if len(missing) > 3 else ''})")
-    return arrays
+    return _with_later_fields(arrays)
 
 
 def rows_of(path: str | Path) -> int:
