@@ -282,9 +282,9 @@ Examples:
               help="The membership blur radius Δμ in [0, 1], or auto: what projecting the clusters onto x moved.")
 @click.option("--blur-y", default="auto", show_default=True, callback=_blur, metavar="NUMBER|auto",
               help="The output blur radius Δy [N·m], or auto: the 95 % quantile of the type-1 fit's error.")
-@click.option("--decentralize", type=click.Choice(["rga", "diag", "full"]), default="rga", show_default=True,
-              help="The crisp model's M, C, D: the RGA-scaled diagonals (falls back to diag, with a warning, when "
-                   "the RGA is unusable), the diagonals, or whole.")
+@click.option("--decentralize", type=click.Choice(["full", "diag", "rga"]), default="full", show_default=True,
+              help="The crisp model's M, C, D: whole, their diagonals, or the RGA-scaled diagonals (falls back to "
+                   "diag, with a warning, when the RGA is unusable). The report gives all three's errors.")
 @click.option("--holdout", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.2,
               show_default=True, help="The share at the end of each run held out for the report.")
 @click.option("--validate", multiple=True, type=click.Path(file_okay=False, exists=True, path_type=Path),

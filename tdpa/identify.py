@@ -16,20 +16,22 @@ The pipeline (:func:`identify`), per output joint a (its own rule base, docs/FUZ
 4. the blur radius Δμ: a number, or "auto", the 90 % quantile of what the projection moved, ``|μ(z) - μ(x)|``;
 5. weighted least squares per rule of ``y_a`` on ``[1, x]``, with μ_a^l(x) as weights and a small ridge;
 6. Δy: a number, or "auto", the 95 % quantile of the type-1 fit's ``|residual|`` on the training samples;
-7. the decentralisation: "full" keeps M, C, D whole; "diag" keeps their diagonals; "rga" divides each
+7. the decentralisation of the crisp model: "full" (the default) keeps M, C, D whole; "diag" keeps their
+   diagonals; "rga" divides each
    diagonal by the relative gain ``λ_aa`` of ``Λ = D̄ ⊗ D̄^-T`` (D̄: the crisp D averaged over the training
    samples), and falls back to "diag" with a warning when D̄ is ill-conditioned (cond > 1e6) or a relative
    gain is not positive (Bristol's rule: a loop whose gain changes sign when the others close cannot be
    decentralised on its own).
 
 The report (:func:`identify`'s second value) holds the held-out figures: the normalised RMS error (RMS
-error over the output's standard deviation) per joint of the type-2 model, of its type-1 core, of the
-decentralised model and of a single linear model (c = 1), the interval's coverage and mean width, and the
+error over the output's standard deviation) per joint of the type-2 model, of its type-1 core, of both
+decentralised models ("diag", and "rga" unless it falls back) and of a single linear model (c = 1), the interval's coverage and mean width, and the
 clustering's objective histories. The rigid-body model's figures need the robot's MJCF (:func:`rigid_body_nrmse`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import time
@@ -127,7 +129,7 @@ def _radius(value: float | str, what: str, auto: Callable[[], np.ndarray], size:
 
 
 def identify(s: Samples, *, rules: int = 9, m: float = 1.25, blur_mu: float | str = 0.1, blur_y: float | str = "auto",
-             decentralize: str = "rga", ridge: float = 1e-6, subsample: int = 10, gamma: float = 0.0, seed: int = 0,
+             decentralize: str = "full", ridge: float = 1e-6, subsample: int = 10, gamma: float = 0.0, seed: int = 0,
              joints: list[str] | None = None, arm: str | None = None, on_progress: Callable[[int, int, int], None] | None = None
              ) -> tuple[FuzzyModel, dict[str, Any]]:
     """The model of ``s`` and its held-out report (module docstring). Deterministic for a seed.
@@ -167,46 +169,49 @@ def identify(s: Samples, *, rules: int = 9, m: float = 1.25, blur_mu: float | st
                        np.zeros(n), np.ones(n))
     type1_train = shell.predict(x[tr], type1=True)[0]
     dy = _radius(blur_y, "blur_y", lambda: np.quantile(np.abs(y[tr] - type1_train), 0.95, axis=0), n, np.inf)
-    shell = FuzzyModel(shell.x_mean, shell.x_std, inputs, shell.centers, shell.norms, m, shell.blur_mu, shell.coef, dy,
-                       np.ones(n))
-    rga, cond, used = _rga(shell, x[tr][::subsample], decentralize)
+    shell = dataclasses.replace(shell, blur_y=dy)
+    lam, cond, why = _rga(shell, x[tr][::subsample])
+    used = decentralize
+    if decentralize == "rga" and why:
+        warnings.warn(f"the RGA of D falls back to 'diag': {why}; gravity is compensated, so little in τ depends on q "
+                      "and D is mostly fitting noise", stacklevel=2)
+        used = "diag"
     info = {"rules": rules, "m": m, "blur_mu": blur_mu, "blur_y": blur_y, "decentralize": decentralize,
             "decentralize_used": used, "ridge": ridge, "subsample": subsample, "gamma": gamma, "seed": seed,
             "ts_s": s.ts_s, "sources": s.sources, "joints": list(joints or [f"joint{a + 1}" for a in range(n)]),
             **({"arm": arm} if arm else {})}
-    model = FuzzyModel(shell.x_mean, shell.x_std, inputs, shell.centers, shell.norms, m, shell.blur_mu, shell.coef, dy, rga,
-                       decentralize=used, info=info)
-    return model, _report(model, shell, s, ridge, objectives, cond)
+    model = dataclasses.replace(shell, rga=lam if used == "rga" else np.ones(n), decentralize=used, info=info)
+    report = _report(shell, s, ridge, objectives)
+    report.update(decentralize=used, decentralize_asked=decentralize, D_condition=cond,
+                  rga=None if why else lam.tolist(), rga_fallback=why or None,
+                  nrmse_decentralized={"diag": _nrmse_of(dataclasses.replace(shell, decentralize="diag"), s),
+                                       "rga": None if why else _nrmse_of(dataclasses.replace(
+                                           shell, rga=lam, decentralize="rga"), s)})
+    return model, report
 
 
-def _rga(model: FuzzyModel, x: np.ndarray, asked: str) -> tuple[np.ndarray, float, str]:
-    """The relative gains λ_aa (n,) of D̄, its condition number, and the decentralisation used ("rga" falls back
-    to "diag" with a warning when D̄ is ill-conditioned)."""
+def _rga(model: FuzzyModel, x: np.ndarray) -> tuple[np.ndarray, float, str]:
+    """The relative gains λ_aa (n,) of D̄ (the crisp D averaged over the samples ``x``), its condition number, and
+    why the RGA cannot decentralise it ("" if it can): D̄ ill-conditioned, or a relative gain not positive."""
     n = model.n_dof
     D = np.mean([model.crisp(row).D for row in x], axis=0)
     cond = float(np.linalg.cond(D))
-    if asked != "rga":
-        return np.ones(n), cond, asked
-    lam = np.diag(D * np.linalg.inv(D).T).copy() if cond <= RGA_COND_MAX else np.full(n, np.nan)
+    if not cond <= RGA_COND_MAX:
+        return np.ones(n), cond, f"D is ill-conditioned (cond {cond:.3g} > {RGA_COND_MAX:g})"
+    lam = np.diag(D * np.linalg.inv(D).T).copy()
     if not np.all(lam > 0.0):
-        why = (f"D is ill-conditioned (cond {cond:.3g} > {RGA_COND_MAX:g})" if cond > RGA_COND_MAX else
-               f"relative gains {', '.join(f'{v:.3g}' for v in lam)} are not all positive")
-        warnings.warn(f"the RGA of D falls back to 'diag': {why}; gravity is compensated, so little in τ depends "
-                      "on q and D is mostly fitting noise", stacklevel=2)
-        return np.ones(n), cond, "diag"
-    return lam, cond, "rga"
+        return lam, cond, f"relative gains {', '.join(f'{v:.3g}' for v in lam)} are not all positive"
+    return lam, cond, ""
 
 
-def _report(model: FuzzyModel, full: FuzzyModel, s: Samples, ridge: float, objectives: list[list[float]],
-            cond: float) -> dict[str, Any]:
-    """The held-out figures of ``model`` (module docstring); ``full``: the same model not decentralised."""
+def _report(full: FuzzyModel, s: Samples, ridge: float, objectives: list[list[float]]) -> dict[str, Any]:
+    """The held-out figures of the model ``full`` (not decentralised; module docstring)."""
     x, y, tr = s.x, s.y, s.train
     xh, yh = x[~tr], y[~tr]
     pred, lo, up = full.predict(xh)
     type1 = full.predict(xh, type1=True)[0]
     xr = np.hstack([np.ones((len(x), 1)), x])
     linear = np.stack([_wls(xr[tr], y[tr, a], np.ones(int(tr.sum())), ridge) for a in range(y.shape[1])])
-    decentral = np.array([_decentralised_torque(model, row) for row in xh]) if model.decentralize != "full" else pred
     inside = (yh >= lo) & (yh <= up)
     err = nrmse(pred, yh)
     lin = nrmse(xr[~tr] @ linear.T, yh)
@@ -214,21 +219,23 @@ def _report(model: FuzzyModel, full: FuzzyModel, s: Samples, ridge: float, objec
         "samples": len(x), "held_out": int((~tr).sum()), "sources": s.sources,
         "nrmse": err.tolist(), "nrmse_type1": nrmse(type1, yh).tolist(), "nrmse_linear": lin.tolist(),
         "improvement_over_linear": (1.0 - err / lin).tolist(),
-        "nrmse_decentralized": nrmse(decentral, yh).tolist(), "decentralize": model.decentralize,
-        "decentralize_asked": model.info["decentralize"], "D_condition": cond, "rga": model.rga.tolist(),
         "interval_coverage": float(inside.mean()), "interval_coverage_per_joint": inside.mean(axis=0).tolist(),
-        "interval_width_mean_nm": (up - lo).mean(axis=0).tolist(), "blur_mu": model.blur_mu.tolist(),
-        "blur_y_nm": model.blur_y.tolist(),
+        "interval_width_mean_nm": (up - lo).mean(axis=0).tolist(), "blur_mu": full.blur_mu.tolist(),
+        "blur_y_nm": full.blur_y.tolist(),
         "gk_objective_monotone": all(bool(np.all(np.diff(o) <= 1e-9 * np.abs(np.asarray(o[:-1])))) for o in objectives),
         "gk_iterations": [len(o) for o in objectives],
     }
 
 
-def _decentralised_torque(model: FuzzyModel, x: np.ndarray) -> np.ndarray:
-    """The decentralised crisp model's torque at one sample x (3n,): ``M q̈ + C q̇ + D q + E`` with diagonal M, C, D."""
+def _nrmse_of(model: FuzzyModel, s: Samples) -> list[float]:
+    """The held-out normalised RMS error per joint of the crisp model ``M q̈ + C q̇ + D q + E`` (decentralised if
+    ``model`` is)."""
     n = model.n_dof
-    c = model.crisp(x)
-    return c.M @ x[:n] + c.C @ x[n:2 * n] + c.D @ x[2 * n:] + c.E
+    pred = []
+    for x in s.x[~s.train]:
+        c = model.crisp(x)
+        pred.append(c.M @ x[:n] + c.C @ x[n:2 * n] + c.D @ x[2 * n:] + c.E)
+    return nrmse(np.array(pred), s.y[~s.train]).tolist()
 
 
 def rigid_body_nrmse(s: Samples, mjcf: Path) -> list[float]:

@@ -198,8 +198,10 @@ def identify_lines(r: dict[str, Any]) -> str:
              f"  type-1           {_joints(r['nrmse_type1'])}",
              f"  linear (c = 1)   {_joints(r['nrmse_linear'])}",
              f"  rigid body       {_joints(r['nrmse_rbd'])}",
-             f"  decentralised    {_joints(r['nrmse_decentralized'])} ({r['decentralize']}, asked "
-             f"{r['decentralize_asked']}; cond(D) {r['D_condition']:.3g})",
+             f"  diagonal         {_joints(r['nrmse_decentralized']['diag'])}",
+             "  RGA              " + (_joints(r['nrmse_decentralized']['rga']) if r["rga"] is not None else
+                                       f"not usable: {r['rga_fallback']}") + f" (cond(D) {r['D_condition']:.3g})",
+             f"the model's M, C, D: {r['decentralize']} (asked {r['decentralize_asked']})",
              f"interval: covers {r['interval_coverage'] * 100:.1f} % of the held-out samples, mean width "
              f"{_joints(r['interval_width_mean_nm'])} N·m; clustering objective "
              f"{'monotone' if r['gk_objective_monotone'] else 'NOT monotone'}; crisp M, C, D, E in "

@@ -1,5 +1,8 @@
 """An arm's dynamics for a torque observer: ``M(x) q̈ + h(x) = τ + τ_ext`` (τ without gravity, which the arm
 compensates), from the rigid-body model or from the identified fuzzy model (docs/FUZZY.md).
+
+MuJoCo and Pinocchio are imported where they are used: the configuration imports this module, and every
+``tdpa`` command loads a configuration (a quarter of a second less at each start).
 """
 
 from __future__ import annotations
@@ -9,13 +12,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-import mujoco
 import numpy as np
-import pinocchio as pin
 
 from common.errors import ConfigError
 from common.physics.fuzzy_model import FuzzyModel
-from common.physics.pinocchio_model import PinocchioModel
 
 FRICTION_EPS_RAD_S = 1e-2  # [rad/s] the rigid-body model's Coulomb term: frictionloss · tanh(q̇ / eps)
 
@@ -30,16 +30,16 @@ class Arm:
 
     @property
     def n(self) -> int:
-        return int(mujoco.MjModel.from_xml_path(str(self.mjcf)).nv)
+        return int(_mujoco_model(self.mjcf).nv)
 
     def joints(self) -> list[str]:
-        m = mujoco.MjModel.from_xml_path(str(self.mjcf))
+        m = _mujoco_model(self.mjcf)
         return [m.joint(i).name for i in range(m.njnt)]
 
     def digest(self) -> str:
         """A digest of the arm's dynamics (its bodies' masses and inertias, its joints' armature, damping and
         friction): two arms with the same joints but other links differ in it."""
-        m = mujoco.MjModel.from_xml_path(str(self.mjcf))
+        m = _mujoco_model(self.mjcf)
         parts = [m.body_mass, m.body_inertia, m.dof_armature, m.dof_damping, m.dof_frictionloss]
         return hashlib.sha256(b"".join(np.round(a, 9).astype("<f8").tobytes() for a in parts)).hexdigest()[:16]
 
@@ -55,13 +55,21 @@ class RigidBodyDynamics:
     Coriolis and centrifugal torques, the MJCF's joint damping D and its dry friction (frictionloss) f_c."""
 
     def __init__(self, mjcf: Path) -> None:
-        self.rbd = PinocchioModel(mjcf, site=_any_frame(mjcf))
-        self.friction = mujoco.MjModel.from_xml_path(str(mjcf)).dof_frictionloss.copy()
+        import pinocchio
+
+        from common.physics.pinocchio_model import PinocchioModel
+
+        arm = _mujoco_model(mjcf)
+        if not arm.nsite:
+            raise ConfigError(f"'{mjcf}': the observer's rigid-body model needs a site in the MJCF")
+        self.rbd = PinocchioModel(mjcf, site=arm.site(0).name)  # its kinematics need a frame; the dynamics do not
+        self.friction = arm.dof_frictionloss.copy()
+        self._crba = pinocchio.crba
         self._zero = np.zeros(self.rbd.n)
 
     def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         m, d = self.rbd.model, self.rbd.data
-        M = pin.crba(m, d, q)
+        M = self._crba(m, d, q)
         M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
         h = self.rbd.inverse_dynamics(q, dq, self._zero) + self.friction * np.tanh(dq / FRICTION_EPS_RAD_S)
         return M, h
@@ -72,8 +80,8 @@ class FuzzyDynamics:
 
     An inertia matrix is symmetric positive definite; a blend of fitted rule matrices need not be, away from
     the samples it was fitted on, and an observer's ``F = ℴ M⁻¹`` then diverges (measured: a planar run pushed
-    off its excitation trajectory). So M is symmetrised and its eigenvalues kept above ``SPD_FLOOR`` times
-    the smallest at the first call."""
+    off its excitation trajectory; the FR3's fuzzy M at rest at its start pose is singular). So M is symmetrised
+    and its eigenvalues kept above ``SPD_FLOOR`` times their mean at the first call."""
 
     SPD_FLOOR = 0.1
 
@@ -88,14 +96,13 @@ class FuzzyDynamics:
         c = self.model.crisp(x)
         w, V = np.linalg.eigh(0.5 * (c.M + c.M.T))
         if self._floor is None:
-            self._floor = self.SPD_FLOOR * max(float(w.min()), np.finfo(float).eps)
+            self._floor = self.SPD_FLOOR * max(float(w.mean()), np.finfo(float).eps)
         M = (V * np.maximum(w, self._floor)) @ V.T
         return M, c.C @ dq + c.D @ q + c.E
 
 
-def _any_frame(mjcf: Path) -> str:
-    """A site of the MJCF (PinocchioModel wants one for its kinematics, which the dynamics do not use)."""
-    m = mujoco.MjModel.from_xml_path(str(mjcf))
-    if not m.nsite:
-        raise ConfigError(f"'{mjcf}': the observer's rigid-body model needs a site in the MJCF")
-    return m.site(0).name
+def _mujoco_model(mjcf: Path):
+    """The MJCF as MuJoCo compiles it (mujoco.MjModel)."""
+    import mujoco
+
+    return mujoco.MjModel.from_xml_path(str(mjcf))
