@@ -65,7 +65,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     if scenario.excitation.enabled:
         from tdpa.excite_lockstep import simulate_excitation
 
-        return simulate_excitation(scenario, out_dir=out_dir, record=record, log=log)
+        return simulate_excitation(scenario, out_dir=out_dir, record=record, log=log, on_step=on_step)
     if scenario.teleop.enabled:
         from tdpa.teleop_lockstep import simulate_teleop
 

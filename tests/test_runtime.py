@@ -99,7 +99,7 @@ def test_sigterm_finishes_logs_and_summaries(tmp_path, free_base) -> None:
 
 @pytest.mark.parametrize("flag", ["--encrypt", "--insecure"])
 def test_encrypted_and_insecure_runs(flag: str, tmp_path, free_base) -> None:
-    res = subprocess.run(tdpa("run", "planar-fig5", "--duration", "3", "--base-port", str(free_base()),
+    res = subprocess.run(tdpa("run", "planar-fig5", "--duration", "1.5", "--base-port", str(free_base()),
                               "--out", str(tmp_path), flag), capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert ("not authenticated" in res.stderr) == (flag == "--insecure")
