@@ -109,6 +109,23 @@ def build_plugin(data: Mapping[str, Any], prefix: str, plugins: Mapping[str, Any
     return name, build(plugins[name].config, {k: v for k, v in data.items() if k != "name"}, prefix=prefix)
 
 
+def settle_plugin(section: Any, plugins: Mapping[str, Any], what: str) -> None:
+    """The checks of a frozen section whose ``name`` picks one of ``plugins`` and whose ``params`` are that
+    plugin's config (``what``: the plugins' kind): the name is one of them, and None params become its defaults."""
+    choice(section.name, tuple(plugins), "name")
+    config = plugins[section.name].config
+    if section.params is None:
+        object.__setattr__(section, "params", config())  # frozen: the one write, at construction
+    elif not isinstance(section.params, config):
+        raise LocalError(f"{what} params {type(section.params).__name__} do not fit {what} '{section.name}' "
+                         f"(its config is {config.__name__})")
+
+
+def plugin_tables(plugins: Mapping[str, Any], skip: tuple[str, ...] = ()) -> list[tuple[str, str, type]]:
+    """For docs/CONFIG.md: (subtable: none, the condition, the config) per plugin by name, but ``skip``'s."""
+    return [("", f'name = "{name}"', plugin.config) for name, plugin in sorted(plugins.items()) if name not in skip]
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     """Parse ``KEY=VALUE`` (dotted key, TOML value; a bare word is a string)."""
     key, sep, raw = text.partition("=")

@@ -6,11 +6,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from common.config.build import build_plugin
-from common.config.fields import choice, doc
+from common.config.build import build_plugin, plugin_tables, settle_plugin
+from common.config.fields import doc
 from common.control.dynamics import Arm
 from common.control.observer import OBSERVERS, Observer
-from common.errors import LocalError
 
 
 @dataclass(frozen=True)
@@ -23,12 +22,7 @@ class ObserverSection:
     params: Any = field(default=None, metadata={"plugins": True})
 
     def __post_init__(self) -> None:
-        choice(self.name, tuple(OBSERVERS), "name")
-        config = OBSERVERS[self.name].config
-        if self.params is None:
-            object.__setattr__(self, "params", config())  # frozen: the one write, at construction
-        elif not isinstance(self.params, config):
-            raise LocalError(f"observer params {type(self.params).__name__} do not fit observer '{self.name}'")
+        settle_plugin(self, OBSERVERS, "observer")
 
     @classmethod
     def from_table(cls, data: Mapping[str, Any], prefix: str) -> "ObserverSection":
@@ -40,6 +34,5 @@ class ObserverSection:
 
     @classmethod
     def plugin_tables(cls) -> list[tuple[str, str, type]]:
-        """For docs/CONFIG.md: (subtable: none, the condition, the config) per registered observer."""
-        return [("", f'name = "{name}"', plugin.config) for name, plugin in sorted(OBSERVERS.items())
-                if name != "none"]
+        """For docs/CONFIG.md: a table per registered observer but "none" (no keys)."""
+        return plugin_tables(OBSERVERS, skip=("none",))

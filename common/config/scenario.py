@@ -14,12 +14,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from common.errors import ConfigError, EnvironmentFailure, LocalError
+from common.errors import ConfigError, EnvironmentFailure
 from common.channel import SCHEMES as CHANNEL_SCHEMES
 from common.control.controller import controllers
 from common.control.dynamics import Arm
 from common.physics.fuzzy_model import FuzzyModel
-from common.config.build import build_plugin
+from common.config.build import build_plugin, plugin_tables, settle_plugin
 from common.config.excitation import ExcitationSection
 from common.config.faults import FaultSection
 from common.config.fields import choice, doc, one_of, positive
@@ -107,14 +107,7 @@ class ControllerSection:
     params: Any = field(default=None, metadata={"plugins": True})  # its config dataclass; None: the defaults
 
     def __post_init__(self) -> None:
-        plugins = controllers()
-        choice(self.name, tuple(plugins), "name")
-        config = plugins[self.name].config
-        if self.params is None:
-            object.__setattr__(self, "params", config())  # frozen: the one write, at construction
-        elif not isinstance(self.params, config):
-            raise LocalError(f"controller params {type(self.params).__name__} do not fit controller "
-                             f"'{self.name}' (its config is {config.__name__})")
+        settle_plugin(self, controllers(), "controller")
 
     @classmethod
     def from_table(cls, data: Mapping[str, Any], prefix: str) -> "ControllerSection":
@@ -123,8 +116,8 @@ class ControllerSection:
 
     @classmethod
     def plugin_tables(cls) -> list[tuple[str, str, type]]:
-        """For docs/CONFIG.md: (subtable: none, the condition, the config) per registered controller, by name."""
-        return [("", f'name = "{name}"', plugin.config) for name, plugin in sorted(controllers().items())]
+        """For docs/CONFIG.md: a table per registered controller, by name."""
+        return plugin_tables(controllers())
 
 
 @dataclass(frozen=True)

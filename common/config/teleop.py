@@ -10,13 +10,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from common.config.build import build_plugin
+from common.config.build import build_plugin, plugin_tables, settle_plugin
 from common.config.fields import choice, doc, one_of, per_joint, positive
 from common.config.human import HumanConfig
 from common.config.observer import ObserverSection
 from common.control.mode import LinkLossPolicy, Mode
 from common.control.tracker import TRACKERS
-from common.errors import ConfigError, LocalError
+from common.errors import ConfigError
 
 CHANNELS: tuple[str, ...] = ("wave", "raw-positions")
 POSITION_CHANNELS: tuple[str, ...] = ("role", "both", "off")
@@ -48,12 +48,7 @@ class TrackerSection:
     params: Any = field(default=None, metadata={"plugins": True})
 
     def __post_init__(self) -> None:
-        choice(self.name, tuple(TRACKERS), "name")
-        config = TRACKERS[self.name].config
-        if self.params is None:
-            object.__setattr__(self, "params", config())  # frozen: the one write, at construction
-        elif not isinstance(self.params, config):
-            raise LocalError(f"tracker params {type(self.params).__name__} do not fit tracker '{self.name}'")
+        settle_plugin(self, TRACKERS, "tracker")
 
     @classmethod
     def from_table(cls, data: Mapping[str, Any], prefix: str) -> "TrackerSection":
@@ -61,8 +56,8 @@ class TrackerSection:
 
     @classmethod
     def plugin_tables(cls) -> list[tuple[str, str, type]]:
-        """For docs/CONFIG.md: (subtable: none, the condition, the config) per registered tracker."""
-        return [("", f'name = "{name}"', plugin.config) for name, plugin in sorted(TRACKERS.items())]
+        """For docs/CONFIG.md: a table per registered tracker."""
+        return plugin_tables(TRACKERS)
 
 
 @dataclass(frozen=True)
