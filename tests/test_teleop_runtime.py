@@ -3,6 +3,7 @@ loopback, with mode requests through the operator's control socket (``tdpa opera
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import time
 
@@ -17,7 +18,9 @@ from nodes import summary, tdpa
 def test_operator_switch_during_a_run_switches_the_slave_and_back(tmp_path, free_base) -> None:
     base = free_base()
     control = f"127.0.0.1:{base + 5}"
-    run = subprocess.Popen(tdpa("run", "planar-teleop", "--duration", "5", "--base-port", str(base), "--quiet",
+    # a run that lasts until the test stops it, once both switches are acknowledged: a fixed duration raced the
+    # switches when the nodes started slowly (one core busy)
+    run = subprocess.Popen(tdpa("run", "planar-teleop", "--duration", "60", "--base-port", str(base), "--quiet",
                                 "--netem", "delay 20ms loss 3%", "--set", "teleop.switch=[]", "--out", str(tmp_path)),
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
@@ -42,10 +45,16 @@ def test_operator_switch_during_a_run_switches_the_slave_and_back(tmp_path, free
     bad = subprocess.run(tdpa("operator", "switch", "--control", f"127.0.0.1:{base + 6}", "teleop", "--timeout", "0.2"),
                          capture_output=True, text=True, timeout=30)
     assert bad.returncode != 0 and bad.stderr.count("\n") == 1 and "no operator answered" in bad.stderr
+    while time.monotonic() < deadline and run.poll() is None:  # until the slave's ack of epoch 2 reached the operator
+        status = read_status(tmp_path / "operator" / "status.json")
+        if status and (status.get("mode"), status.get("epoch")) == ("teleop", 2):
+            break
+        time.sleep(0.1)
+    run.send_signal(signal.SIGINT)
     out, err = run.communicate(timeout=90)
     assert run.returncode == 0, err
     robot, operator, merged = summary(tmp_path / "robot"), summary(tmp_path / "operator"), summary(tmp_path)
-    assert robot["ended"] == "duration" and robot["stable"] and robot["passivity_ok"] and operator["passivity_ok"]
+    assert robot["ended"] == "signal SIGTERM" and robot["stable"] and robot["passivity_ok"] and operator["passivity_ok"]
     # the switches with their cycles, at both nodes
     assert [m["transition"] for m in robot["modes"]] == ["T->A", "A->T"]
     assert [(m["mode"], m["epoch"]) for m in operator["modes"]] == [("autonomous", 1), ("teleop", 2)]
