@@ -273,7 +273,7 @@ Examples:
   tdpa sim planar-excite --out runs/planar-excite
   tdpa identify runs/planar-excite --out models/planar.npz
   tdpa sim fr3-excite --seed 1 --out runs/fr3-excite-1
-  tdpa identify runs/fr3-excite --validate runs/fr3-excite-1 --decentralize diag --out models/fr3.npz""")
+  tdpa identify runs/fr3-excite --validate runs/fr3-excite-1 --rules 16 --out models/fr3.npz""")
 @click.argument("run_dirs", nargs=-1, required=True, type=click.Path(file_okay=False, exists=True, path_type=Path))
 @click.option("--rules", type=click.IntRange(min=2), default=9, show_default=True, help="Rules per joint (clusters).")
 @click.option("--fuzzifier", "m", type=click.FloatRange(min=1.0, min_open=True), default=1.25, show_default=True,
@@ -344,6 +344,8 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
     height above the table; alpha; beta. Tele-operation runs (as the second paper's Figs. 2-9; default
     file teleop.png): the master's, the slave's and the replay's joints with the autonomous bands and
     the mode requests; the torques and the contact force; both PCs' coefficients; the energies.
+    Identification runs (default file excite.png): the joints and their targets, the applied torque, and the
+    known external torque beside the observer's estimate.
     """
     from common.runtime.runlog import log_schema
     from tdpa.plots import excite_figure, run_figure, teleop_figure

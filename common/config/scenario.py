@@ -193,15 +193,8 @@ class Scenario:
     def replay_path(self) -> Path | None:
         """``teleop.replay_file`` (relative to the config's folder, else the working directory), or None."""
         name = self.teleop.replay_file
-        if not name:
-            return None
-        given = Path(name).expanduser()
-        candidates = [given] if given.is_absolute() else [
-            *([Path(self.source).parent / given] if self.source else []), Path.cwd() / given]
-        for c in candidates:
-            if c.is_file() or c.is_dir():  # a recording.npz, or a real run's recording.part folder
-                return c.resolve()
-        raise ConfigError(f"teleop.replay_file = '{name}' not found")
+        # a recording.npz, or a real run's recording.part folder
+        return self._resolve(name, "teleop.replay_file", folders=True) if name else None
 
     def observer_arm(self, master: bool = False) -> Arm:
         """The arm the robot's (or, with ``master``, the master's) observer runs on: its MJCF and its fuzzy model
@@ -209,16 +202,8 @@ class Scenario:
         section = self.teleop.master_observer if master else self.observer
         mjcf = self.master_path() if master else self.model_path()
         name = getattr(section.params, "fuzzy_model", "")
-        if not name:
-            return Arm(mjcf)
-        given = Path(name).expanduser()
-        candidates = [given] if given.is_absolute() else [
-            *([Path(self.source).parent / given] if self.source else []), Path.cwd() / given]
         key = f"{'teleop.master_observer' if master else 'observer'}.fuzzy_model"
-        for c in candidates:
-            if c.is_file():
-                return Arm(mjcf, c.resolve())
-        raise ConfigError(f"{key} = '{name}' not found")
+        return Arm(mjcf, self._resolve(name, key) if name else None)
 
     def check_observers(self) -> None:
         """A ConfigError now, not at 1 kHz, if an observer's fuzzy model is another arm's (or no model at all)."""
@@ -226,6 +211,17 @@ class Scenario:
             arm = self.observer_arm(master)
             if arm.fuzzy is not None:
                 FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest())
+
+    def _resolve(self, name: str, key: str, *, folders: bool = False) -> Path:
+        """The file (or, with ``folders``, the folder) ``name`` of the config key ``key``: a path, relative to the
+        config file's folder, else to the working directory."""
+        given = Path(name).expanduser()
+        candidates = [given] if given.is_absolute() else [
+            *([Path(self.source).parent / given] if self.source else []), Path.cwd() / given]
+        for c in candidates:
+            if c.is_file() or (folders and c.is_dir()):
+                return c.resolve()
+        raise ConfigError(f"{key} = '{name}' not found")
 
     def scene_path(self) -> Path:
         """The MJCF that MuJoCo loads: ``robot.scene``, or the model when empty."""
