@@ -90,7 +90,7 @@ class FuzzyModel:
         n, c, k = self.centers.shape
         want = {"x_mean": (3 * n,), "x_std": (3 * n,), "inputs": (n, k), "centers": (n, c, k), "norms": (n, c, k, k),
                 "blur_mu": (n, c), "coef": (n, c, 1 + 3 * n), "blur_y": (n,), "rga": (n,)}
-        bad = [k for k, shape in want.items() if getattr(self, k).shape != shape]
+        bad = [key for key, shape in want.items() if getattr(self, key).shape != shape]
         if bad:
             raise ConfigError(f"a fuzzy model of {n} joints and {c} rules has arrays of other shapes: {', '.join(bad)}")
         if not (self.m > 1.0 and 0.0 < self.blur_support <= 1.0):
@@ -111,7 +111,7 @@ class FuzzyModel:
         sum to 1 over the rules."""
         xs = (np.atleast_2d(x) - self.x_mean) / self.x_std  # (N, 3n)
         own = xs[:, self.inputs]  # (N, n, k)
-        diff = own[:, :, None, :] - self.centers[None]  # (N, n, c, 3)
+        diff = own[:, :, None, :] - self.centers[None]  # (N, n, c, k)
         d2 = np.maximum(np.einsum("kacI,acIJ,kacJ->kac", diff, self.norms, diff), 0.0)
         zero = d2 <= _TINY
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -159,7 +159,7 @@ class FuzzyModel:
         w_lo, w_up = self._weights(self.memberships(x))  # (n, c)
         lo = np.einsum("ac,acr->ar", w_lo, self.coef)  # (n, 1 + 3n): row a of [E | M | C | D]
         up = np.einsum("ac,acr->ar", w_up, self.coef)
-        mid, half = 0.5 * (lo + up), 0.5 * (up - lo)
+        mid, half = 0.5 * (lo + up), 0.5 * np.abs(up - lo)
         E, dE = mid[:, 0], half[:, 0] + self.blur_y
         blocks = [(mid[:, 1 + i * n:1 + (i + 1) * n], half[:, 1 + i * n:1 + (i + 1) * n]) for i in range(3)]
         if self.decentralize != "full":
