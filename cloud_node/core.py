@@ -40,6 +40,7 @@ from common.config.scenario import Scenario
 from common.wire.envelope import ROLE_CLOUD, Envelope, Security
 from common.channel import SCHEMES, CloudSide, Port
 from common.control.controller import Controller
+from common.wire.peer_link import PeerLink
 from common.wire.receiver import Receiver
 from common.runtime.records import CloudRecord
 from common.control.reference import build_reference
@@ -97,7 +98,6 @@ class CloudCore:
         self.rx = Receiver(n_dof, StatePacket, self.envelope)
         self.robot_session = 0  # the robot session the port's energies belong to
         self.lost_after = lost_after
-        self.since_fresh = 0
         self.machine: StateMachine[CloudState, CloudEvent] = StateMachine(TRANSITIONS, CloudState.WAITING)
         self.events: list[dict] = []
         self.cycle = 0
@@ -110,9 +110,7 @@ class CloudCore:
         self.x_ref = reference.at(0.0)[0]  # the session's first reference, until it starts
         self._no_tool = np.full(3, np.nan)  # the virtual tool before the session: none
         self.seq = 0
-        self.echo_seq = -1
-        self.echo_t_ns = -1
-        self.rtt_ns = -1  # round trip of the newest fresh packet, from its echo of our time [ns]; -1 if none
+        self.link = PeerLink()  # the newest fresh state's echo, its round trip, the cycles since it
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, security: Security, session: int) -> "CloudCore":
@@ -144,22 +142,18 @@ class CloudCore:
         pkt = self.rx.take(inbox)
         self.cycle += 1
         if pkt is not None:
-            self.since_fresh = 0
             left = self.machine.fire(CloudEvent.STATE)
             if left is CloudState.IDLE:
                 self.events.append({"event": "robot back", "cycle": self.cycle})
             self.dq_rd, self.q_rd = pkt.dq, pkt.q
-            self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
-            self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
+            self.link.fresh(pkt.seq, pkt.t_ns, pkt.echo_t_ns, now_ns)
             if self.rx.peer_session != self.robot_session:
                 self._new_session(now_ns, pkt.q, first=left is CloudState.WAITING)
             if self.rx.acked:
                 self.port.receive_peer_energy(pkt.e_in)
-        elif self.machine.state is CloudState.ACTIVE:
-            self.since_fresh += 1
-            if self.since_fresh >= self.lost_after:
-                self.machine.fire(CloudEvent.SILENCE)
-                self.events.append({"event": "robot lost", "cycle": self.cycle, "latency_cycles": self.since_fresh})
+        elif self.machine.state is CloudState.ACTIVE and self.link.silent() >= self.lost_after:
+            self.machine.fire(CloudEvent.SILENCE)
+            self.events.append({"event": "robot lost", "cycle": self.cycle, "latency_cycles": self.link.since_fresh})
         if self.machine.state is not CloudState.ACTIVE:
             return CloudStep(self._refusal(now_ns) if self.rx.refused else [], pkt is not None, self.record())
         dq_c = self.side.flow(self.dq_rd, self.q_rd, self.q_c, self.tau_c)
@@ -168,7 +162,7 @@ class CloudCore:
         self.x_ref, xd_ref = self.reference.at((now_ns - self.t0_ns) * 1e-9)
         self.tau_c = self.controller.compute(self.q_c, dq_c, self.x_ref, xd_ref)
         value = self.side.command(dq_c, self.tau_c, self.controller)
-        out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns,
+        out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.link.echo_seq, self.link.echo_t_ns,
                                                       self.port.e_in, value)), seq=self.seq, peer=self.robot_session)
         self.seq += 1
         return CloudStep([out], pkt is not None, self.record())

@@ -140,8 +140,8 @@ def run_cloud(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                     t0 = now
                 if not step.fresh:
                     idle += 1
-                if step.fresh and core.rtt_ns >= 0:
-                    rtts.record(core.rtt_ns)
+                if step.fresh and core.link.rtt_ns >= 0:
+                    rtts.record(core.link.rtt_ns)
                 recorder.row((now - t0) * 1e-9, now * 1e-9, step.record)
                 j += 1
             sched.done()

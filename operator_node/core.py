@@ -39,6 +39,7 @@ from common.runtime.records import MasterRecord
 from common.state_machine import StateMachine
 from common.wire.codec import MAX_DOF, OperatorPacket, SlavePacket, encode, max_payload
 from common.wire.envelope import ROLE_OPERATOR, ROLE_ROBOT, Envelope, Security
+from common.wire.peer_link import PeerLink
 from common.wire.receiver import Receiver
 from common.wire.shared_config import SharedConfig
 
@@ -103,12 +104,9 @@ class OperatorCore:
         self.slave_session = 0
         self.cycle = 0
         self.session_cycle = -1
-        self.since_fresh = 0
         self.events: list[dict] = []
         self.seq = 0
-        self.echo_seq = -1
-        self.echo_t_ns = -1
-        self.rtt_ns = -1
+        self.link = PeerLink()  # the newest fresh slave packet's echo, its round trip, the cycles since it
         self.v_rx = np.zeros(n_dof)  # the newest slave wave (raw: dq_s) and position
         self.q_sr = np.full(n_dof, np.nan)
         self.tau = np.zeros(n_dof)
@@ -154,18 +152,14 @@ class OperatorCore:
                 self.session_cycle = self.cycle
             elif left is OperatorState.LOST:
                 self.events.append({"event": "link back", "cycle": self.cycle})
-            self.since_fresh = 0
             self.v_rx, self.q_sr = pkt.v, pkt.q_s
             if self.rx.acked:  # the slave's energy and ack belong to this session
                 self.port.receive_peer_energy(pkt.e_in)
                 settled = self._ack(pkt) or settled
-            self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
-            self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
-        elif self.machine.state is OperatorState.ACTIVE:
-            self.since_fresh += 1
-            if self.since_fresh >= self.safe_after:
-                self.machine.fire(OperatorEvent.SILENCE)
-                self.events.append({"event": "link lost", "cycle": self.cycle})
+            self.link.fresh(pkt.seq, pkt.t_ns, pkt.echo_t_ns, now_ns)
+        elif self.machine.state is OperatorState.ACTIVE and self.link.silent() >= self.safe_after:
+            self.machine.fire(OperatorEvent.SILENCE)
+            self.events.append({"event": "link lost", "cycle": self.cycle})
         w_m = self.channel.step()
         if self.machine.state is OperatorState.ACTIVE:
             tau, u = self._raw(q, dq) if self.raw else self._port_step(q, dq, w_m)
@@ -176,13 +170,15 @@ class OperatorCore:
         if not self.slave_session:  # as the cloud, nothing until a slave speaks: it takes only packets to itself
             return OperatorStep(tau, [], False, settled)
         mode_req, epoch = self.requester.outgoing()
+        link = self.link
         out = self.envelope.seal(encode(OperatorPacket(
-            self.seq, now_ns, self.echo_seq, self.echo_t_ns, self.port.e_in, MODE_CODE[mode_req], epoch, u, q)),
+            self.seq, now_ns, link.echo_seq, link.echo_t_ns, self.port.e_in, MODE_CODE[mode_req], epoch, u, q)),
             seq=self.seq, peer=self.slave_session)
         self.seq += 1
         return OperatorStep(tau, [out], pkt is not None, settled)
 
-    def record(self, q: np.ndarray, dq: np.ndarray, tau_h: np.ndarray, tau_h_hat: np.ndarray, e_h: float) -> MasterRecord:
+    def record(self, q: np.ndarray, dq: np.ndarray, tau_h: np.ndarray, tau_h_hat: np.ndarray,
+               e_h: float) -> MasterRecord:
         """This cycle's record, with the master's state, the human's torque and its estimate [N·m] and the
         human's energy [J]."""
         p = self.port

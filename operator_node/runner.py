@@ -148,8 +148,8 @@ def run_operator(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, 
             if t0 is None and core.session_cycle >= 0:
                 t0 = now
             if t0 is not None:
-                if core.rtt_ns >= 0 and core.since_fresh == 0:
-                    rtts.record(core.rtt_ns)
+                if core.link.rtt_ns >= 0 and core.link.since_fresh == 0:
+                    rtts.record(core.link.rtt_ns)
                 recorder.row(t_s, now * 1e-9, step.record)
                 j += 1
             sched.done()

@@ -39,6 +39,7 @@ from common.config.scenario import Scenario
 from common.wire.envelope import ROLE_ROBOT, Envelope, Security
 from common.errors import ConfigError
 from common.channel import SCHEMES, Port, RobotSide
+from common.wire.peer_link import PeerLink
 from common.wire.receiver import Receiver
 from common.runtime.records import RobotRecord
 from common.wire.shared_config import SharedConfig
@@ -99,13 +100,9 @@ class RobotCore:
         self.machine: StateMachine[RobotState, RobotEvent] = StateMachine(TRANSITIONS, RobotState.WAITING)
         self.cycle = 0
         self.session_cycle = -1  # the cycle of the first command
-        self.since_fresh = 0  # cycles since the last fresh command
-        self.fresh_cycles = 0  # cycles of the session that received a fresh command
         self.events: list[dict] = []
         self.seq = 0
-        self.echo_seq = -1
-        self.echo_t_ns = -1
-        self.rtt_ns = -1  # round trip of the newest fresh packet, from its echo of our time [ns]; -1 if none
+        self.link = PeerLink()  # the newest fresh command's echo, its round trip, the cycles since it
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, damping: np.ndarray, security: Security,
@@ -144,22 +141,18 @@ class RobotCore:
                 self.session_cycle = self.cycle
             elif left is RobotState.SAFE:
                 self.events.append(safe_mode_exit(self.events, self.cycle))
-            self.since_fresh = 0
-            self.fresh_cycles += 1
+            self.link.fresh(pkt.seq, pkt.t_ns, pkt.echo_t_ns, now_ns)
             self.side.receive(pkt.tau, pkt.e_in)
-            self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
-            self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
-        elif self.machine.state is RobotState.ACTIVE:
-            self.since_fresh += 1
-            if self.since_fresh >= self.safe_after:
-                self.machine.fire(RobotEvent.SILENCE)
-                self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.since_fresh})
+        elif self.machine.state is RobotState.ACTIVE and self.link.silent() >= self.safe_after:
+            self.machine.fire(RobotEvent.SILENCE)
+            self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.link.since_fresh})
         if self.machine.state is RobotState.ACTIVE:
             tau_r, flow = self.side.step(dq, tau_bounds)
         else:
             tau_r = -self.safe_damping * dq
             flow = self.side.idle(dq)
-        out = self.envelope.seal(encode(StatePacket(self.seq, now_ns, self.echo_seq, self.echo_t_ns, self.port.e_in,
+        link = self.link
+        out = self.envelope.seal(encode(StatePacket(self.seq, now_ns, link.echo_seq, link.echo_t_ns, self.port.e_in,
                                                     flow, q)), seq=self.seq, peer=self.cloud_session)
         self.seq += 1
         self.cycle += 1

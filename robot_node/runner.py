@@ -50,7 +50,7 @@ def _status(status: StatusFile, core: RobotCore | SlaveCore, x_r: np.ndarray, t_
     in_session = core.cycle - core.session_cycle if core.session_cycle >= 0 else 0
     return {"node": "robot", "t_s": t_s, "state": core.state, "x_r": x_r.tolist(),
             "rtt_ms": float(np.median(new)) * 1e-6 if new.size else None,
-            "success": share(status.since("fresh", core.fresh_cycles), status.since("session", in_session)),
+            "success": share(status.since("fresh", core.link.fresh_cycles), status.since("session", in_session)),
             "alpha": core.port.coef,
             "alpha_active": share(status.since("pc", core.port.active_steps), status.since("cycles", cycles)),
             **({"mode": core.mode.value} if isinstance(core, SlaveCore) else {})}
@@ -153,9 +153,9 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                          step.record)
             if core.session_cycle >= 0:
                 success.add(step.fresh)
-            if step.fresh and core.rtt_ns >= 0:
-                rtts.record(core.rtt_ns)
-                recent.append(core.rtt_ns)
+            if step.fresh and core.link.rtt_ns >= 0:
+                rtts.record(core.link.rtt_ns)
+                recent.append(core.link.rtt_ns)
             sched.done()
             k += 1
             recorder.due()  # in the slack before the next deadline

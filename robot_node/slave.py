@@ -53,6 +53,7 @@ from common.runtime.records import SlaveRecord
 from common.state_machine import StateMachine
 from common.wire.codec import MAX_DOF, REPLAY_STATES, OperatorPacket, SlavePacket, encode, max_payload
 from common.wire.envelope import ROLE_OPERATOR, ROLE_ROBOT, Envelope, Security
+from common.wire.peer_link import PeerLink
 from common.wire.receiver import Receiver
 from common.wire.shared_config import SharedConfig
 from robot_node.core import TRANSITIONS, RobotEvent, RobotState, safe_mode_exit, safe_mode_figures
@@ -112,13 +113,9 @@ class SlaveCore:
         self.operator_session = 0
         self.cycle = 0
         self.session_cycle = -1
-        self.since_fresh = 0
-        self.fresh_cycles = 0
         self.events: list[dict] = []
         self.seq = 0
-        self.echo_seq = -1
-        self.echo_t_ns = -1
-        self.rtt_ns = -1
+        self.link = PeerLink()  # the newest fresh operator packet's echo, its round trip, the cycles since it
         zero = np.zeros(n_dof)
         self.u_rx = zero.copy()  # the newest operator wave (raw: dq_m) and position
         self.q_mr = np.full(n_dof, np.nan)
@@ -187,19 +184,14 @@ class SlaveCore:
                     transition = self._switch(self.follower.link_back(self.cycle), q, dq)
             offered = self.follower.offer(MODES_BY_CODE[pkt.mode_req], pkt.epoch, self.cycle)
             transition = self._switch(offered, q, dq) or transition
-            self.since_fresh = 0
-            self.fresh_cycles += 1
+            self.link.fresh(pkt.seq, pkt.t_ns, pkt.echo_t_ns, now_ns)
             self.port.receive_peer_energy(pkt.e_in)
             self.u_rx, self.q_mr = pkt.u, pkt.q_m
-            self.echo_seq, self.echo_t_ns = pkt.seq, pkt.t_ns
-            self.rtt_ns = now_ns - pkt.echo_t_ns if pkt.echo_t_ns >= 0 else -1
-        elif self.machine.state is RobotState.ACTIVE:
-            self.since_fresh += 1
-            if self.since_fresh >= self.safe_after:
-                self.machine.fire(RobotEvent.SILENCE)
-                self.link_action = self.follower.link_lost()
-                self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.since_fresh,
-                                    "action": self.link_action.value})
+        elif self.machine.state is RobotState.ACTIVE and self.link.silent() >= self.safe_after:
+            self.machine.fire(RobotEvent.SILENCE)
+            self.link_action = self.follower.link_lost()
+            self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.link.since_fresh,
+                                "action": self.link_action.value})
         linked = self.machine.state is RobotState.ACTIVE
         w_s = self.channel.step()
         if linked and not self.raw:
@@ -214,8 +206,9 @@ class SlaveCore:
         self.tau_int = tau_int
         replay = REPLAY_STATES.index(self.replay.state) if self.replay is not None else 0
         mode_active, ack_epoch = self.follower.outgoing()
+        link = self.link
         out = self.envelope.seal(encode(SlavePacket(
-            self.seq, now_ns, self.echo_seq, self.echo_t_ns, self.port.e_in, MODE_CODE[mode_active], ack_epoch,
+            self.seq, now_ns, link.echo_seq, link.echo_t_ns, self.port.e_in, MODE_CODE[mode_active], ack_epoch,
             replay, self.v, q)), seq=self.seq, peer=self.operator_session)
         self.seq += 1
         self.cycle += 1

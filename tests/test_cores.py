@@ -148,7 +148,7 @@ def test_session_safe_mode_and_return(planar) -> None:
     assert (sm["entered"], sm["exited"], sm["max_latency_cycles"]) == (1, 1, 20)
     assert sm["events"] == [{"event": "enter", "cycle": 21, "latency_cycles": 20},
                             {"event": "exit", "cycle": 23, "duration_cycles": 2}]
-    assert (robot.fresh_cycles, robot.cycle - robot.session_cycle) == (2, 23)  # of cycles 1..23 of the session
+    assert (robot.link.fresh_cycles, robot.cycle - robot.session_cycle) == (2, 23)  # of cycles 1..23 of the session
 
 
 def test_a_restarted_cloud_starts_a_new_session_with_zero_energies(planar) -> None:
