@@ -39,15 +39,13 @@ def simulate_excitation(scenario: Scenario, *, out_dir: Path | None = None, reco
                         on_step: Callable[[int, ExcitationCore, MujocoPlant], None] | None = None):
     """Run the identification ``scenario`` to its end or to divergence; arguments as tdpa.lockstep.simulate's.
     Returns a :class:`tdpa.lockstep.SimResult` (no robot or cloud cores)."""
-    from tdpa.lockstep import SimResult, check_timestep, run_recorder
+    from tdpa.lockstep import SimResult, lockstep_arm, run_recorder
 
     if scenario.faults:
         raise ConfigError("[[faults]] have no network to act on in an identification run ([excitation])")
     sc, cfg = scenario.scenario, scenario.excitation
     ts = sc.ts_s
-    plant = MujocoPlant.from_scenario(scenario)
-    check_timestep(plant, ts, "model")
-    observer = scenario.observer.build(scenario.observer_arm(), ts)
+    plant, observer = lockstep_arm(scenario)
     core = ExcitationCore.from_scenario(scenario, plant.q)
     amplitude = cfg.per_joint("push_nm", plant.n)
     steps = sc.steps
@@ -80,7 +78,7 @@ def simulate_excitation(scenario: Scenario, *, out_dir: Path | None = None, reco
         contact_steps += bool(contact.any())
         tau_ext = push + contact
         if recorder is not None:
-            recorder.row(t, t, PlantRecord(q, dq, step.tau, x, plant.contact_force(), plant.applied, contact, tau_hat),
+            recorder.row(t, t, PlantRecord.of(plant, q, dq, step.tau, x, tau_hat),
                          ExciteRecord(step.q_target, step.dq_target, push), E_obs=math.nan)
             recorder.due()
         if on_step is not None:

@@ -21,6 +21,7 @@ import numpy as np
 
 from cloud_node.core import CloudCore
 from common.config.scenario import Scenario
+from common.control.observer import Observer
 from common.wire.envelope import lockstep_security
 from common.errors import ConfigError
 from common.runtime.recorder import LogOptions, Recorder
@@ -72,9 +73,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         return simulate_teleop(scenario, up=up, down=down, out_dir=out_dir, record=record, log=log, on_step=on_step)
     sc = scenario.scenario
     ts, seed = sc.ts_s, sc.seed
-    plant = MujocoPlant.from_scenario(scenario)
-    check_timestep(plant, ts, "model")
-    observer = scenario.observer.build(scenario.observer_arm(), ts)
+    plant, observer = lockstep_arm(scenario)
     # authenticated as in the real runtime, with a key made from the seed and fixed session ids (deterministic);
     # a restarted node gets the next id of its parity (robots odd, clouds even)
     security = lockstep_security(seed)
@@ -204,6 +203,14 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         result.out_dir = out_dir
         result.files = [out_dir / LOG_DIR, write_summary(out_dir / "summary.json", summary)]
     return result
+
+
+def lockstep_arm(scenario: Scenario) -> tuple[MujocoPlant, Observer]:
+    """The run's arm, checked to step at the scenario's period, and its torque observer ([observer])."""
+    plant = MujocoPlant.from_scenario(scenario)
+    ts = scenario.scenario.ts_s
+    check_timestep(plant, ts, "model")
+    return plant, scenario.observer.build(scenario.observer_arm(), ts)
 
 
 def check_timestep(plant: MujocoPlant, ts_s: float, what: str) -> None:

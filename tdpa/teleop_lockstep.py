@@ -19,7 +19,6 @@ import numpy as np
 from common.config.scenario import Scenario
 from common.control.replay import RECORDING_FILE
 from common.errors import ConfigError
-from common.physics.mujoco_plant import MujocoPlant
 from common.runtime.node_report import SuccessRate, robot_figures
 from common.runtime.recorder import LogOptions
 from common.runtime.records import TELEOP_FIELDS, PlantRecord
@@ -37,15 +36,13 @@ def simulate_teleop(scenario: Scenario, *, up: LinkModel | None = None, down: Li
                     on_step: Callable[[int, SlaveCore, OperatorStation], None] | None = None):
     """Run the tele-operation ``scenario`` to its end or to divergence; arguments as tdpa.lockstep.simulate's.
     Returns a :class:`tdpa.lockstep.SimResult` (``robots``: the slave core; ``clouds``: the operator station)."""
-    from tdpa.lockstep import SimResult, check_timestep, packets_of, run_recorder, virtual_channels
+    from tdpa.lockstep import SimResult, check_timestep, lockstep_arm, packets_of, run_recorder, virtual_channels
 
     if scenario.faults:
         raise ConfigError("[[faults]] are not supported in the tele-operation topology yet")
     sc = scenario.scenario
     ts, seed = sc.ts_s, sc.seed
-    plant = MujocoPlant.from_scenario(scenario)
-    check_timestep(plant, ts, "model")
-    observer = scenario.observer.build(scenario.observer_arm(), ts)
+    plant, observer = lockstep_arm(scenario)
     security = lockstep_security(seed)
     slave = SlaveCore.from_scenario(scenario, security, session=1)
     if slave.n != plant.n:

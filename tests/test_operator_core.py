@@ -24,6 +24,19 @@ def _exchange(station: OperatorStation, slave: SlaveCore, steps: int, k0: int, t
     return k0 + steps, to_slave
 
 
+def _switched_to_autonomous():
+    """A slave and an operator station in session (planar-teleop), switched to the autonomous mode: (scenario,
+    security, slave, station, the next period, what the station last sent)."""
+    sc = load_scenario("planar-teleop", overrides=["teleop.switch=[]"])
+    security = lockstep_security(0)
+    slave = SlaveCore.from_scenario(sc, security, session=1)
+    station = OperatorStation(sc, security, session=2, n_dof=2)
+    k, inbox = _exchange(station, slave, 50, 0, [])
+    station.request(Mode.AUTONOMOUS, k * 1e-3)
+    k, inbox = _exchange(station, slave, 50, k, inbox)
+    return sc, security, slave, station, k, inbox
+
+
 def test_the_operator_waits_for_the_slave_then_a_request_is_acked_once() -> None:
     sc = load_scenario("planar-teleop", overrides=["teleop.switch=[]"])
     security = lockstep_security(0)
@@ -40,13 +53,7 @@ def test_the_operator_waits_for_the_slave_then_a_request_is_acked_once() -> None
 
 
 def test_a_slave_that_restarts_in_autonomous_mode_gives_the_operator_back_tele_operation() -> None:
-    sc = load_scenario("planar-teleop", overrides=["teleop.switch=[]"])
-    security = lockstep_security(0)
-    slave = SlaveCore.from_scenario(sc, security, session=1)
-    station = OperatorStation(sc, security, session=2, n_dof=2)
-    k, inbox = _exchange(station, slave, 50, 0, [])
-    station.request(Mode.AUTONOMOUS, k * 1e-3)
-    k, inbox = _exchange(station, slave, 50, k, inbox)
+    sc, security, slave, station, k, inbox = _switched_to_autonomous()
     assert station.core.mode is Mode.AUTONOMOUS and not station.human.holding
     restarted = SlaveCore.from_scenario(sc, security, session=3)  # a new slave process
     k, inbox = _exchange(station, restarted, 30, k, inbox)
@@ -69,13 +76,7 @@ def test_a_request_before_the_first_slave_packet_stands() -> None:
 
 
 def test_an_operator_that_restarts_puts_an_autonomous_slave_back_in_tele_operation() -> None:
-    sc = load_scenario("planar-teleop", overrides=["teleop.switch=[]"])
-    security = lockstep_security(0)
-    slave = SlaveCore.from_scenario(sc, security, session=1)
-    station = OperatorStation(sc, security, session=2, n_dof=2)
-    k, inbox = _exchange(station, slave, 50, 0, [])
-    station.request(Mode.AUTONOMOUS, k * 1e-3)
-    k, inbox = _exchange(station, slave, 50, k, inbox)
+    sc, security, slave, station, k, inbox = _switched_to_autonomous()
     assert slave.mode is Mode.AUTONOMOUS
     restarted = OperatorStation(sc, security, session=4, n_dof=2)  # a new operator process
     q = np.array([0.6, -1.2])

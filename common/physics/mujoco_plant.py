@@ -93,6 +93,7 @@ class MujocoPlant:
         self._last_tau = np.zeros(self.n)  # the rate limiter starts from rest
         self._g_step = self.gravity().copy()
         self.applied = np.zeros(self.n)  # the torque the last step applied, without gravity [N·m]
+        self._contact: np.ndarray | None = None  # contact_torque() of the last step, once asked for
 
     def brake(self) -> None:
         """The arm held by its brakes, as when the robot's control process dies: at rest where it is,
@@ -100,6 +101,7 @@ class MujocoPlant:
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self._last_tau = np.zeros(self.n)
+        self._contact = None
 
     def sense(self) -> None:
         """Compute position- and velocity-dependent quantities at the current state (mj_step1),
@@ -163,6 +165,7 @@ class MujocoPlant:
             self.limiter_energy_min = min(self.limiter_energy_min, self.limiter_energy)
         self.data.ctrl[:] = total if self._order is None else total[self._order]
         mujoco.mj_step2(self.model, self.data)
+        self._contact = None
 
     def limit_figures(self) -> dict[str, float]:
         """The summary figures of the limits: steps in which each bit, and the limiter energy [J]."""
@@ -178,13 +181,15 @@ class MujocoPlant:
     def contact_torque(self) -> np.ndarray:
         """The external joint torque the environment applied to the arm through its contacts in the last
         step [N·m], shape (n,): ``J_cᵀ f_c`` over the constraint rows of contact type only, because
-        ``qfrc_constraint`` also holds the joints' dry friction (frictionloss) and their limits."""
-        m, d = self.model, self.data
-        contact = d.efc_type >= int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
-        out = np.zeros(self.n)
-        if contact.any():
-            mujoco.mj_mulJacTVec(m, d, out, np.where(contact, d.efc_force, 0.0))
-        return out
+        ``qfrc_constraint`` also holds the joints' dry friction (frictionloss) and their limits. Computed once a
+        step, however often asked (the slave core and the log both want it); not to be written to."""
+        if self._contact is None:
+            m, d = self.model, self.data
+            contact = d.efc_type >= int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
+            self._contact = np.zeros(self.n)
+            if contact.any():
+                mujoco.mj_mulJacTVec(m, d, self._contact, np.where(contact, d.efc_force, 0.0))
+        return self._contact
 
     def interaction_torque(self) -> np.ndarray:
         """The joint torque the arm applies to its environment through its contacts in the last step
