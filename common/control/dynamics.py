@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Protocol
 
@@ -28,18 +29,23 @@ class Arm:
     mjcf: Path
     fuzzy: Path | None = None
 
+    @cached_property
+    def _model(self):
+        """The MJCF as MuJoCo compiles it, once for every question below."""
+        return _mujoco_model(self.mjcf)
+
     @property
     def n(self) -> int:
-        return int(_mujoco_model(self.mjcf).nv)
+        return int(self._model.nv)
 
     def joints(self) -> list[str]:
-        m = _mujoco_model(self.mjcf)
+        m = self._model
         return [m.joint(i).name for i in range(m.njnt)]
 
     def digest(self) -> str:
         """A digest of the arm's dynamics (its bodies' masses and inertias, its joints' armature, damping and
         friction): two arms with the same joints but other links differ in it."""
-        m = _mujoco_model(self.mjcf)
+        m = self._model
         parts = [m.body_mass, m.body_inertia, m.dof_armature, m.dof_damping, m.dof_frictionloss]
         return hashlib.sha256(b"".join(np.round(a, 9).astype("<f8").tobytes() for a in parts)).hexdigest()[:16]
 
