@@ -10,6 +10,7 @@ import click
 from common.config.tdpa import VARIANTS
 from common.config.load import load_scenario, preset_names
 from common.errors import ConfigError, EnvironmentFailure, RemoteError, TdpaError
+from tdpa.identify import FRICTION_EPS_RAD_S, RIDGE
 
 
 class _Group(click.Group):
@@ -285,6 +286,12 @@ Examples:
 @click.option("--decentralize", type=click.Choice(["full", "diag", "rga"]), default="full", show_default=True,
               help="The crisp model's M, C, D: whole, their diagonals, or the RGA-scaled diagonals (falls back to "
                    "diag, with a warning, when the RGA is unusable). The report gives all three's errors.")
+@click.option("--friction-eps", type=click.FloatRange(min=0.0), default=FRICTION_EPS_RAD_S, show_default=True,
+              help="ε [rad/s] of each rule's dry-friction term f·tanh(q̇_a / ε), ours, not the paper's; 0 leaves "
+                   "it out.")
+@click.option("--ridge", type=click.FloatRange(min=0.0), default=RIDGE, show_default=True,
+              help="Each rule's ridge, on the z-scored regressors, relative to the rule's weight: it shrinks the "
+                   "terms the runs' correlated joints cannot tell apart (another trajectory's error).")
 @click.option("--holdout", type=click.FloatRange(0.0, 1.0, min_open=True, max_open=True), default=0.2,
               show_default=True, help="The share at the end of each run held out for the report.")
 @click.option("--validate", multiple=True, type=click.Path(file_okay=False, exists=True, path_type=Path),
@@ -295,14 +302,15 @@ Examples:
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="The model file (.npz); its report goes beside it as .report.json.")
 def identify(run_dirs: tuple[Path, ...], rules: int, m: float, blur_mu: float | str, blur_y: float | str,
-             decentralize: str, holdout: float, validate: tuple[Path, ...], model_path: Path | None, seed: int,
-             out: Path) -> None:
+             decentralize: str, friction_eps: float, ridge: float, holdout: float, validate: tuple[Path, ...],
+             model_path: Path | None, seed: int, out: Path) -> None:
     """Identify the interval type-2 T-S fuzzy model of an arm from the logs of free-space runs (RUN_DIR...).
 
     Per joint: Gustafson-Kessel clustering of (q̈_a, q̇_a, q_a, τ_a), the memberships projected onto x, the
-    blur, a weighted least-squares fit per rule on every joint's (q̈, q̇, q) (docs/FUZZY.md). Writes OUT and
-    OUT's .report.json: the held-out normalised RMS error per joint against one linear model (c = 1) and the
-    rigid-body model, the interval's coverage, the decentralised model's error. Deterministic for a seed.
+    blur, a weighted least-squares fit per rule on every joint's (q̈, q̇, q) and the joint's dry friction
+    (docs/FUZZY.md). Writes OUT and OUT's .report.json: the held-out normalised RMS error per joint against
+    one linear model (c = 1) and the rigid-body model, the interval's coverage, the decentralised model's
+    error. Deterministic for a seed.
     """
     import warnings
 
@@ -319,8 +327,8 @@ def identify(run_dirs: tuple[Path, ...], rules: int, m: float, blur_mu: float | 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         report = run_identify(list(run_dirs), out, model_path=model_path, holdout=holdout, validate=list(validate),
-                              rules=rules, m=m, blur_mu=blur_mu, blur_y=blur_y, decentralize=decentralize, seed=seed,
-                              on_progress=progress)
+                              rules=rules, m=m, blur_mu=blur_mu, blur_y=blur_y, decentralize=decentralize,
+                              friction_eps=friction_eps, ridge=ridge, seed=seed, on_progress=progress)
     if tty:
         click.echo("", err=True)
     for w in caught:

@@ -14,7 +14,8 @@ The pipeline (:func:`identify`), per output joint a (its own rule base, docs/FUZ
 3. the antecedents on x, which the runtime needs: each cluster's centre and the x-block of its fuzzy
    covariance, ``A = det(F_x)^(1/3) F_x^-1``, give μ_a^l(x) for every sample;
 4. the blur radius Δμ: a number, or "auto", the 90 % quantile of what the projection moved, ``|μ(z) - μ(x)|``;
-5. weighted least squares per rule of ``y_a`` on ``[1, x]``, with μ_a^l(x) as weights and a small ridge;
+5. weighted least squares per rule of ``y_a`` on ``[1, x, tanh(q̇_a / ε)]`` (the last: the joint's dry friction,
+   ours), with μ_a^l(x) as weights and a ridge on the z-scored regressors (:func:`_fit`);
 6. Δy: a number, or "auto", the 95 % quantile of the type-1 fit's ``|residual|`` on the training samples;
 7. the decentralisation of the crisp model: "full" (the default) keeps M, C, D whole; "diag" keeps their
    diagonals; "rga" divides each
@@ -43,14 +44,15 @@ from typing import Any, Callable
 import numpy as np
 
 from common.errors import ConfigError
-from common.control.dynamics import Arm, RigidBodyDynamics
-from common.physics.fuzzy_model import DECENTRALIZE, FuzzyModel
+from common.control.dynamics import FRICTION_EPS_RAD_S, Arm, RigidBodyDynamics
+from common.physics.fuzzy_model import DECENTRALIZE, FuzzyModel, coulomb
 from common.runtime.runlog import load
 from tdpa.gustafson_kessel import gustafson_kessel
 
 _STD_FLOOR = 1e-12  # a dimension that does not vary is scaled by 1
 CONTACT_TOL_NM = 1e-9  # [N·m] a contact torque above this in any row: the run touched something
 RGA_COND_MAX = 1e6
+RIDGE = 1e-3  # each rule's ridge relative to its weight (_fit): docs/FUZZY.md measures it
 
 
 @dataclass(frozen=True)
@@ -106,10 +108,22 @@ def nrmse(pred: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((pred - y) ** 2, axis=0)) / np.maximum(y.std(axis=0), _STD_FLOOR)
 
 
-def _wls(xr: np.ndarray, y: np.ndarray, w: np.ndarray, ridge: float) -> np.ndarray:
-    """Coefficients (n_r,) of y (N,) on the regressors xr (N, n_r) with weights w (N,)."""
+def _wls(xr: np.ndarray, y: np.ndarray, w: np.ndarray, penalty: float | np.ndarray) -> np.ndarray:
+    """Coefficients (n_r,) of y (N,) on the regressors xr (N, n_r) with weights w (N,) and the ridge ``penalty``
+    on each coefficient's square, a number or shape (n_r,)."""
     xw = xr * w[:, None]
-    return np.linalg.solve(xr.T @ xw + ridge * np.eye(xr.shape[1]), xw.T @ y)
+    return np.linalg.solve(xr.T @ xw + np.diag(np.broadcast_to(penalty, xr.shape[1])), xw.T @ y)
+
+
+def _fit(xr: np.ndarray, y: np.ndarray, w: np.ndarray, ridge: float, scale: np.ndarray, friction: bool) -> np.ndarray:
+    """A consequent's coefficients, shape (2 + 3n,), on the regressors ``xr`` = [1, x, tanh(q̇_a / ε)], shape
+    (N, 2 + 3n), of standard deviations ``scale`` (n_r,): the ridge ``ridge`` × Σw on every coefficient but the
+    intercept, as if the regressors were z-scored (so it shrinks each term by its share of the data, whatever
+    its units). Without the ``friction`` term its coefficient is 0 and its column is left out of the fit."""
+    penalty = ridge * w.sum() * np.concatenate([[0.0], scale[1:] ** 2])
+    if friction:
+        return _wls(xr, y, w, penalty)
+    return np.append(_wls(xr[:, :-1], y, w, penalty[:-1]), 0.0)
 
 
 def _projected_memberships(centers: np.ndarray, norms: np.ndarray, m: float, own: np.ndarray) -> np.ndarray:
@@ -129,18 +143,20 @@ def _radius(value: float | str, what: str, auto: Callable[[], np.ndarray], size:
 
 
 def identify(s: Samples, *, rules: int = 9, m: float = 1.25, blur_mu: float | str = 0.1, blur_y: float | str = "auto",
-             decentralize: str = "full", ridge: float = 1e-6, subsample: int = 10, gamma: float = 0.0, seed: int = 0,
+             decentralize: str = "full", friction_eps: float = FRICTION_EPS_RAD_S, ridge: float = RIDGE,
+             subsample: int = 10, gamma: float = 0.0, seed: int = 0,
              joints: list[str] | None = None, arm: str | None = None, on_progress: Callable[[int, int, int], None] | None = None
              ) -> tuple[FuzzyModel, dict[str, Any]]:
     """The model of ``s`` and its held-out report (module docstring). Deterministic for a seed.
     ``on_progress(a, n, i)``: called after iteration i of joint a's clustering, of n joints (a progress bar)."""
     if decentralize not in DECENTRALIZE:
         raise ConfigError(f"decentralize = '{decentralize}' is not one of {', '.join(DECENTRALIZE)}")
-    if subsample < 1 or not ridge >= 0.0:
-        raise ConfigError(f"subsample = {subsample} must be >= 1 and ridge = {ridge} >= 0")
+    if subsample < 1 or not ridge >= 0.0 or not friction_eps >= 0.0:
+        raise ConfigError(f"subsample = {subsample} must be >= 1, ridge = {ridge} >= 0 and friction_eps = "
+                          f"{friction_eps} >= 0")
     x, y, tr = s.x, s.y, s.train
     n = y.shape[1]
-    need = rules * (3 * n + 2)  # every rule's weighted fit needs more samples than its coefficients
+    need = rules * (3 * n + 3)  # every rule's weighted fit needs more samples than its coefficients
     if tr.sum() < need * subsample or (~tr).sum() < 2:
         raise ConfigError(f"{len(x)} samples are too few for {rules} rules on {n} joints (need at least "
                           f"{need * subsample} to fit and 2 to hold out)")
@@ -148,6 +164,8 @@ def identify(s: Samples, *, rules: int = 9, m: float = 1.25, blur_mu: float | st
     y_mean, y_std = y[tr].mean(axis=0), np.maximum(y[tr].std(axis=0), _STD_FLOOR)
     xs, ys = (x - x_mean) / x_std, (y - y_mean) / y_std
     xr = np.hstack([np.ones((len(x), 1)), x])  # the regressors, in x's units
+    fit_f = friction_eps > 0.0
+    phi = coulomb(x[:, n:2 * n], friction_eps)  # joint a's friction regressor is column a
     inputs = np.arange(n)[:, None] + n * np.arange(3)[None, :]  # joint a's own (q̈_a, q̇_a, q_a), shape (n, 3)
     k = inputs.shape[1]
     centers, norms, radii, coef, objectives = [], [], [], [], []
@@ -161,12 +179,14 @@ def identify(s: Samples, *, rules: int = 9, m: float = 1.25, blur_mu: float | st
         mu = _projected_memberships(gk.centers[:, :k], A, m, xs[:, cols])  # (c, N)
         radii.append(_radius(blur_mu, "blur_mu", lambda: np.quantile(
             np.abs(gk.memberships - mu[:, tr][:, ::subsample]), 0.9, axis=1), rules, 1.0))
-        coef.append(np.stack([_wls(xr[tr], y[tr, a], mu[l, tr], ridge) for l in range(rules)]))
+        xa = np.column_stack([xr, phi[:, a]])[tr]
+        scale = xa.std(axis=0)
+        coef.append(np.stack([_fit(xa, y[tr, a], mu[l, tr], ridge, scale, fit_f) for l in range(rules)]))
         centers.append(gk.centers[:, :k])
         norms.append(A)
         objectives.append(gk.objective)
     shell = FuzzyModel(x_mean, x_std, inputs, np.stack(centers), np.stack(norms), m, np.stack(radii), np.stack(coef),
-                       np.zeros(n), np.ones(n))
+                       np.zeros(n), np.ones(n), friction_eps=friction_eps)
     type1_train = shell.predict(x[tr], type1=True)[0]
     dy = _radius(blur_y, "blur_y", lambda: np.quantile(np.abs(y[tr] - type1_train), 0.95, axis=0), n, np.inf)
     shell = dataclasses.replace(shell, blur_y=dy)
@@ -177,7 +197,8 @@ def identify(s: Samples, *, rules: int = 9, m: float = 1.25, blur_mu: float | st
                       "and D is mostly fitting noise", stacklevel=2)
         used = "diag"
     info = {"rules": rules, "m": m, "blur_mu": blur_mu, "blur_y": blur_y, "decentralize": decentralize,
-            "decentralize_used": used, "ridge": ridge, "subsample": subsample, "gamma": gamma, "seed": seed,
+            "decentralize_used": used, "friction_eps": friction_eps, "ridge": ridge, "subsample": subsample,
+            "gamma": gamma, "seed": seed,
             "ts_s": s.ts_s, "sources": s.sources, "joints": list(joints or [f"joint{a + 1}" for a in range(n)]),
             **({"arm": arm} if arm else {})}
     model = dataclasses.replace(shell, rga=lam if used == "rga" else np.ones(n), decentralize=used, info=info)
@@ -210,11 +231,14 @@ def _report(full: FuzzyModel, s: Samples, ridge: float, objectives: list[list[fl
     xh, yh = x[~tr], y[~tr]
     pred, lo, up = full.predict(xh)
     type1 = full.predict(xh, type1=True)[0]
-    xr = np.hstack([np.ones((len(x), 1)), x])
-    linear = np.stack([_wls(xr[tr], y[tr, a], np.ones(int(tr.sum())), ridge) for a in range(y.shape[1])])
+    n = full.n_dof
+    phi = full.friction(x[:, n:2 * n])
+    xr = [np.column_stack([np.ones(len(x)), x, phi[:, a]]) for a in range(n)]  # c = 1: one rule of the same form
+    linear = np.column_stack([xr[a][~tr] @ _fit(xr[a][tr], y[tr, a], np.ones(int(tr.sum())), ridge,
+                                                xr[a][tr].std(axis=0), full.friction_eps > 0.0) for a in range(n)])
     inside = (yh >= lo) & (yh <= up)
     err = nrmse(pred, yh)
-    lin = nrmse(xr[~tr] @ linear.T, yh)
+    lin = nrmse(linear, yh)
     return {
         "samples": len(x), "held_out": int((~tr).sum()), "sources": s.sources,
         "nrmse": err.tolist(), "nrmse_type1": nrmse(type1, yh).tolist(), "nrmse_linear": lin.tolist(),
@@ -246,7 +270,7 @@ def rigid_body_nrmse(s: Samples, mjcf: Path) -> list[float]:
     xh, yh = s.x[~s.train], s.y[~s.train]
     pred = []
     for r in xh:
-        M, h = rbd.terms(r[2 * n:], r[n:2 * n], r[:n])
+        M, h, _ = rbd.terms(r[2 * n:], r[n:2 * n], r[:n])
         pred.append(M @ r[:n] + h)
     return nrmse(np.array(pred), yh).tolist()
 

@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 
 from common.errors import ConfigError
+from common.control.dynamics import FuzzyDynamics
 from common.physics.fuzzy_model import FuzzyModel
 from tdpa.identify import Samples, _wls, identify
 
 
-def _arm_samples(n: int = 4000, seed: int = 0) -> Samples:
-    """y = M(q_2) q̈ + D q̇, M = [[2 + cos q_2, 0.5 + 0.5 cos q_2], [., 0.5]], on a periodic motion of three
-    harmonics of 1.25 Hz (as the excitation presets: the held-out last fifth repeats what the model saw)."""
+def _arm_samples(n: int = 4000, seed: int = 0, dry_nm: float = 0.0, swing: float = 1.0) -> Samples:
+    """y = M(q_2) q̈ + D q̇ + f sign(q̇), M = [[2 + s cos q_2, 0.5 + 0.5 s cos q_2], [., 0.5]], f = ``dry_nm``,
+    s = ``swing``, on a periodic motion of three harmonics of 1.25 Hz (as the excitation presets: the held-out
+    last fifth repeats what the model saw)."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * 1e-3
     phase = rng.uniform(0, 2 * np.pi, (2, 3))
@@ -21,9 +23,9 @@ def _arm_samples(n: int = 4000, seed: int = 0) -> Samples:
     q = np.stack([(np.sin(2 * np.pi * freq[j] * t[:, None] + phase[j])).sum(1) * 0.5 for j in range(2)], 1)
     dq = np.gradient(q, t, axis=0)
     ddq = np.gradient(dq, t, axis=0)
-    c = np.cos(q[:, 1])
+    c = swing * np.cos(q[:, 1])
     M = np.stack([np.stack([2 + c, 0.5 + 0.5 * c], 1), np.stack([0.5 + 0.5 * c, np.full(n, 0.5)], 1)], 1)
-    y = np.einsum("kij,kj->ki", M, ddq) + 0.3 * dq
+    y = np.einsum("kij,kj->ki", M, ddq) + 0.3 * dq + dry_nm * np.sign(dq)
     train = np.arange(n) < int(0.8 * n)
     return Samples(np.hstack([ddq, dq, q]), y, train, ["synthetic"], 1e-3)
 
@@ -35,10 +37,49 @@ def identified() -> tuple[FuzzyModel, dict]:
 
 def test_the_model_beats_one_linear_model_and_its_interval_covers_the_held_out_samples(identified) -> None:
     model, report = identified
-    assert model.n_dof == 2 and model.rules == 4 and model.coef.shape == (2, 4, 7)
+    assert model.n_dof == 2 and model.rules == 4 and model.coef.shape == (2, 4, 8)
     assert all(f <= 0.7 * lin for f, lin in zip(report["nrmse"], report["nrmse_linear"])), report
     assert report["interval_coverage"] >= 0.9 and min(report["interval_width_mean_nm"]) > 0
     assert report["gk_objective_monotone"]
+
+
+def test_each_rule_s_friction_term_takes_the_step_of_dry_friction_that_linear_consequents_miss() -> None:
+    """An arm of constant inertia with 5 N·m of dry friction: without the term (ε = 0, the paper's consequents)
+    the rules blend over the jump at every reversal; with it the error is a fraction, and the crisp E holds the
+    friction."""
+    s = _arm_samples(dry_nm=5.0, swing=0.0)
+    paper, with_paper = identify(s, rules=4, friction_eps=0.0, ridge=0.0)
+    ours, with_ours = identify(s, rules=4, friction_eps=1e-2, ridge=0.0)
+    assert np.all(paper.coef[..., -1] == 0.0) and paper.friction_eps == 0.0
+    assert all(f < 0.1 * p for f, p in zip(with_ours["nrmse"], with_paper["nrmse"])), (with_ours, with_paper)
+    x = s.x[~s.train][7]
+    c = ours.crisp(x)
+    assert np.allclose(c.M @ x[:2] + c.C @ x[2:4] + c.D @ x[4:] + c.E, ours.predict(x)[0])
+
+
+def test_the_ridge_shrinks_each_term_by_its_share_of_the_data_whatever_its_units(identified) -> None:
+    """The positions in millirad instead of rad: the same model's torques, because the ridge acts on the
+    z-scored regressors (an absolute ridge would shrink the term 10⁶ times less)."""
+    s = _arm_samples()
+    model, _ = identified
+    scale = np.array([1.0] * 4 + [1e3] * 2)
+    milli, _ = identify(Samples(s.x * scale, s.y, s.train, s.sources, s.ts_s), rules=4, decentralize="full", seed=0)
+    held = s.x[~s.train]
+    assert np.allclose(milli.predict(held * scale)[0], model.predict(held)[0], rtol=1e-6, atol=1e-9)
+
+
+def test_the_observer_s_fuzzy_dynamics_keep_the_model_s_torque_where_the_inertia_floor_acts(identified) -> None:
+    model, _ = identified
+
+    class HighFloor(FuzzyDynamics):
+        SPD_FLOOR = 0.9  # lifts the smaller eigenvalue of this arm's M
+
+    x = _arm_samples(n=200, seed=3).x[50]
+    dyn = HighFloor(model)
+    M, h, _ = dyn.terms(x[4:], x[2:4], x[:2])
+    c = model.crisp(x)
+    assert not np.allclose(M, 0.5 * (c.M + c.M.T)) and np.all(np.linalg.eigvalsh(M) > 0)
+    assert np.allclose(M @ x[:2] + h, model.predict(x)[0])
 
 
 def test_the_paper_s_lower_and_upper_fits_differ_only_in_their_intercept() -> None:

@@ -11,9 +11,16 @@ at the start pose, every joint's estimate first-order with that time constant an
 (a diagonal ℴ leaves M's coupling in F: on the planar arm a joint's 63 % rise took 2.6 time constants). Z is
 integrated by implicit Euler, ``(I + ts F) Z' = Z + ts F w``, stable for any period.
 
-The fuzzy model's memberships are over ``x = [q̈, q̇, q]``; its q̈ is the backward difference of q̇ (the
-observer's dynamics still need none). The paper's ``+ s`` coupling to the controller's sliding variable
-belongs to the next issue's controller and is left out.
+Dry friction. Sliding, it is ``f sign(q̇)``, which h holds (smoothed); sticking, Coulomb's law says only that
+it lies within ±f, and the torque a held joint's motors exert then tells a push from friction only beyond
+that bound. So h's friction may move within its slack (common/control/dynamics.py): each step takes the value
+that leaves the implied external torque ``M q̈ + h - τ`` nearest the estimate, so the estimate does not
+drift, while the joint sticks, towards the share of a push that friction took (docs/FUZZY.md: 11 % of a 5 N·m
+step on the FR3 without it). Taking f = 0 at rest instead is what a smooth friction model does.
+
+The fuzzy model's memberships are over ``x = [q̈, q̇, q]``; its q̈ is the backward difference of q̇, which the
+friction's choice uses too (the observer's law itself needs none). The paper's ``+ s`` coupling to the
+controller's sliding variable belongs to the next issue's controller and is left out.
 """
 
 from __future__ import annotations
@@ -76,18 +83,21 @@ class DisturbanceObserver:
 
     def time_constants_s(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The estimate's time constants at q, dq (at rest: q̈ = 0): ``1 / eig(ℴ M⁻¹)`` [s], shape (n,), ascending."""
-        M, _ = self.dynamics.terms(q, dq, np.zeros(self.n))
+        M = self.dynamics.terms(q, dq, np.zeros(self.n))[0]
         return np.sort(1.0 / np.linalg.eigvals(self.gain @ np.linalg.inv(M)).real)
 
     def estimate(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
         ddq = np.zeros(self.n) if self._dq is None else (dq - self._dq) / self.ts
         self._dq = dq.copy()
-        M, h = self.dynamics.terms(q, dq, ddq)
+        M, h, slack = self.dynamics.terms(q, dq, ddq)
         if self.gain is None:  # the first state: the estimate starts at zero from here
             self.gain = M / self.time_constant_s
             self.z = -self.gain @ dq
             return self.tau_hat
         F = self.gain @ np.linalg.inv(M)
+        # sticking, the dry friction is any torque within its slack: the one that leaves the estimate nearest
+        # the torque the step implies (module docstring)
+        h = h + np.clip(self.tau_hat - (M @ ddq + h - tau), -slack, slack)
         w = h - tau - self.gain @ dq
         self.z = np.linalg.solve(self._eye + self.ts * F, self.z + self.ts * (F @ w))
         self.tau_hat = self.z + self.gain @ dq

@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from common.errors import ConfigError
-from common.physics.fuzzy_model import FuzzyModel
+from common.physics.fuzzy_model import FuzzyModel, coulomb
 
 FRICTION_EPS_RAD_S = 1e-2  # [rad/s] the rigid-body model's Coulomb term: frictionloss · tanh(q̇ / eps)
 
@@ -51,9 +51,21 @@ class Arm:
 
 
 class Dynamics(Protocol):
-    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(M [N·m·s²/rad], shape (n, n); h [N·m], shape (n,)) at q [rad], dq [rad/s] and ddq [rad/s²], shape (n,)
-        (a model whose M depends only on q ignores ddq)."""
+    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(M [N·m·s²/rad], shape (n, n); h [N·m], shape (n,); slack [N·m], shape (n,)) at q [rad], dq [rad/s] and
+        ddq [rad/s²], shape (n,) (a model whose M depends only on q ignores ddq). h holds the dry friction at
+        its smooth value ``f tanh(q̇ / ε)``; ``slack`` is how far the true friction may lie from it, which is
+        Coulomb's set-valued law made continuous: ``f (1 - |tanh(q̇ / ε)|)``, all of ±f at rest, none when
+        sliding."""
+
+
+def stick_slack(size: np.ndarray, dq: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    """(the dry friction's smooth value ``size · tanh(q̇ / ε)``, its slack ``|size| (1 - |tanh(q̇ / ε)|)``) [N·m],
+    shape (n,), for friction of ``size`` [N·m] at dq [rad/s] (Dynamics.terms); zeros for ε = 0."""
+    if eps <= 0.0:
+        return np.zeros_like(dq), np.zeros_like(dq)
+    t = coulomb(dq, eps)
+    return size * t, np.abs(size) * (1.0 - np.abs(t))
 
 
 class RigidBodyDynamics:
@@ -73,21 +85,28 @@ class RigidBodyDynamics:
         self._crba = pinocchio.crba
         self._zero = np.zeros(self.rbd.n)
 
-    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m, d = self.rbd.model, self.rbd.data
         M = self._crba(m, d, q)
         M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
-        h = self.rbd.inverse_dynamics(q, dq, self._zero) + self.friction * np.tanh(dq / FRICTION_EPS_RAD_S)
-        return M, h
+        dry, slack = stick_slack(self.friction, dq, FRICTION_EPS_RAD_S)
+        return M, self.rbd.inverse_dynamics(q, dq, self._zero) + dry, slack
 
 
 class FuzzyDynamics:
-    """The crisp fuzzy model's M(x) and ``h = C(x) q̇ + D(x) q + E(x)`` at ``x = [q̈, q̇, q]``.
+    """The crisp fuzzy model's M(x) and ``h = C(x) q̇ + D(x) q + E(x)`` at ``x = [q̈, q̇, q]`` (E holds the rules'
+    dry friction, whose blended size F gives the slack).
 
     An inertia matrix is symmetric positive definite; a blend of fitted rule matrices need not be, away from
     the samples it was fitted on, and an observer's ``F = ℴ M⁻¹`` then diverges (measured: a planar run pushed
     off its excitation trajectory; the FR3's fuzzy M at rest at its start pose is singular). So M is symmetrised
-    and its eigenvalues kept above ``SPD_FLOOR`` times their mean at the first call."""
+    and its eigenvalues kept above ``SPD_FLOOR`` times their mean at the first call.
+
+    That M is not the model's, and the observer's ``ℴ q̇`` term turns ``M q̈`` into ``ℴ q̈`` only for the M its
+    gain uses; so what the floor took out, ``(M_model - M) q̈``, goes into h, and ``M q̈ + h`` stays the model's
+    own torque (measured on the FR3: the floor alone tripled the estimate's error in free motion). On a
+    periodic trajectory ``q̈`` and ``q`` are nearly collinear, so the fit splits their torque between M and D
+    freely: the FR3's fuzzy M has a negative eigenvalue all along its excitation run."""
 
     SPD_FLOOR = 0.1
 
@@ -96,7 +115,7 @@ class FuzzyDynamics:
         self._x = np.zeros(3 * model.n_dof)
         self._floor: float | None = None
 
-    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n, x = self.model.n_dof, self._x
         x[:n], x[n:2 * n], x[2 * n:] = ddq, dq, q
         c = self.model.crisp(x)
@@ -104,7 +123,8 @@ class FuzzyDynamics:
         if self._floor is None:
             self._floor = self.SPD_FLOOR * max(float(w.mean()), np.finfo(float).eps)
         M = (V * np.maximum(w, self._floor)) @ V.T
-        return M, c.C @ dq + c.D @ q + c.E
+        h = (c.M - M) @ ddq + c.C @ dq + c.D @ q + c.E
+        return M, h, stick_slack(c.F, dq, self.model.friction_eps)[1]
 
 
 def _mujoco_model(mjcf: Path):

@@ -5,10 +5,15 @@ The samples are ``x = [q̈, q̇, q]`` [rad/s², rad/s, rad], shape (3n,), and ``
 torque without gravity, with any known external torque. Each output joint a has its own rule base
 (a multi-input single-output model, as Babuška identifies a MIMO system): rule l of joint a reads
 
-    IF (q̈_a, q̇_a, q_a) is Ã_a^l THEN ỹ_a^l = ẽ_a^l + m_a^l · q̈ + c_a^l · q̇ + d_a^l · q,
+    IF (q̈_a, q̇_a, q_a) is Ã_a^l
+    THEN ỹ_a^l = ẽ_a^l + m_a^l · q̈ + c_a^l · q̇ + d_a^l · q + f_a^l · tanh(q̇_a / ε),
 
 so the consequents couple every joint, as the rows of M, C, D and E in ``M q̈ + C q̇ + D q + E = τ``, while
-the antecedent sits on a few inputs of x (``inputs``; by default the joint's own three):
+the antecedent sits on a few inputs of x (``inputs``; by default the joint's own three). The last term is
+ours, not the paper's: the joint's dry (Coulomb) friction, which jumps by twice its size where q̇_a changes
+sign, a step that linear consequents blend over many rules and still miss (docs/FUZZY.md: on the FR3 it is
+most of the error). The crisp E holds it at the x asked; ``friction_eps`` ε = 0 leaves it out (the paper's
+model, f = 0).
 
 * the type-1 membership from the rule's centre ``c_a^l`` and norm ``A_a^l`` on the z-scored inputs,
   ``μ = 1 / Σ_j (d_l² / d_j²)^(1/(m-1))`` with ``d_l² = (x̃ - c_l)ᵀ A_l (x̃ - c_l)``;
@@ -46,9 +51,15 @@ _ARRAYS = ("x_mean", "x_std", "inputs", "centers", "norms", "blur_mu", "coef", "
 BLUR_SUPPORT = 0.1  # α: below this membership a rule's blur ramps down to 0
 
 
+def coulomb(dq: np.ndarray, eps: float) -> np.ndarray:
+    """The friction term's regressor ``tanh(q̇ / ε)`` of dq [rad/s] for ε [rad/s]; zeros when ε = 0 (no term)."""
+    return np.tanh(dq / eps) if eps > 0.0 else np.zeros_like(dq)
+
+
 class Crisp(NamedTuple):
     """The crisp model at one x: M [N·m·s²/rad], C [N·m·s/rad], D [N·m/rad], shape (n, n) each (diagonal when
-    decentralised), E [N·m], shape (n,); and their half-widths ``dM, dC, dD, dE`` (the type-2 interval)."""
+    decentralised), E [N·m], shape (n,), which holds the friction term ``F tanh(q̇ / ε)`` at x; their
+    half-widths ``dM, dC, dD, dE`` (the type-2 interval); and F [N·m], shape (n,), the dry friction's size."""
 
     M: np.ndarray
     C: np.ndarray
@@ -58,6 +69,7 @@ class Crisp(NamedTuple):
     dC: np.ndarray
     dD: np.ndarray
     dE: np.ndarray
+    F: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -65,8 +77,9 @@ class FuzzyModel:
     """x_mean, x_std: the z-score of x, shape (3n,); inputs: the columns of x each joint's antecedent reads,
     shape (n, k) (its own (q̈_a, q̇_a, q_a) by default); centers: per joint and rule, on those z-scored inputs,
     shape (n, c, k); norms: A_a^l, shape (n, c, k, k); m: the fuzzifier; blur_mu: Δμ_a^l,
-    shape (n, c); coef: the type-1 consequents in x's units, intercept first, shape (n, c, 1 + 3n);
-    blur_y: Δy_a [N·m], shape (n,); rga: λ_aa of the decentralisation (ones when none), shape (n,);
+    shape (n, c); coef: the type-1 consequents in x's units, intercept first and the friction term's f_a^l last,
+    shape (n, c, 2 + 3n); friction_eps: ε [rad/s] of the friction term, 0 for none; blur_y: Δy_a [N·m],
+    shape (n,); rga: λ_aa of the decentralisation (ones when none), shape (n,);
     decentralize: one of :data:`DECENTRALIZE`; blur_support: α (module docstring); info: the settings, sources
     and joint names (JSON-able)."""
 
@@ -80,6 +93,7 @@ class FuzzyModel:
     coef: np.ndarray
     blur_y: np.ndarray
     rga: np.ndarray
+    friction_eps: float = 0.0
     decentralize: str = "full"
     blur_support: float = BLUR_SUPPORT
     info: dict[str, Any] = field(default_factory=dict)
@@ -89,12 +103,13 @@ class FuzzyModel:
             raise ConfigError(f"decentralize = '{self.decentralize}' is not one of {', '.join(DECENTRALIZE)}")
         n, c, k = self.centers.shape
         want = {"x_mean": (3 * n,), "x_std": (3 * n,), "inputs": (n, k), "centers": (n, c, k), "norms": (n, c, k, k),
-                "blur_mu": (n, c), "coef": (n, c, 1 + 3 * n), "blur_y": (n,), "rga": (n,)}
+                "blur_mu": (n, c), "coef": (n, c, 2 + 3 * n), "blur_y": (n,), "rga": (n,)}
         bad = [key for key, shape in want.items() if getattr(self, key).shape != shape]
         if bad:
             raise ConfigError(f"a fuzzy model of {n} joints and {c} rules has arrays of other shapes: {', '.join(bad)}")
-        if not (self.m > 1.0 and 0.0 < self.blur_support <= 1.0):
-            raise ConfigError(f"a fuzzy model needs m > 1 and blur_support in (0, 1], got {self.m} and {self.blur_support}")
+        if not (self.m > 1.0 and 0.0 < self.blur_support <= 1.0 and self.friction_eps >= 0.0):
+            raise ConfigError(f"a fuzzy model needs m > 1, blur_support in (0, 1] and friction_eps >= 0, got {self.m}, "
+                              f"{self.blur_support} and {self.friction_eps}")
         if self.inputs.dtype.kind not in "iu" or self.inputs.min() < 0 or self.inputs.max() >= 3 * n:
             raise ConfigError(f"a fuzzy model's antecedent inputs must be columns of x (0 to {3 * n - 1})")
 
@@ -105,6 +120,10 @@ class FuzzyModel:
     @property
     def rules(self) -> int:
         return self.centers.shape[1]
+
+    def friction(self, dq: np.ndarray) -> np.ndarray:
+        """The friction term's regressor of dq [rad/s] (:func:`coulomb`), shape (n,) or (N, n)."""
+        return coulomb(dq, self.friction_eps)
 
     def memberships(self, x: np.ndarray) -> np.ndarray:
         """The type-1 memberships μ_a^l(x), shape (n, c) for x of shape (3n,), or (n, c, N) for (N, 3n); they
@@ -141,7 +160,9 @@ class FuzzyModel:
         single = np.ndim(x) == 1
         X = np.atleast_2d(x)
         mu = self.memberships(X)  # (n, c, N)
-        local = np.einsum("acr,kr->ack", self.coef[:, :, 1:], X) + self.coef[:, :, :1]  # (n, c, N)
+        n = self.n_dof
+        local = (np.einsum("acr,kr->ack", self.coef[:, :, 1:-1], X) + self.coef[:, :, :1]
+                 + self.coef[:, :, -1:] * self.friction(X[:, n:2 * n]).T[:, None, :])  # (n, c, N)
         if type1:
             y = np.einsum("ack,ack->ka", mu, local)
             lo = up = y
@@ -157,10 +178,11 @@ class FuzzyModel:
         (and scaled by 1/λ_aa) when the model is decentralised."""
         n = self.n_dof
         w_lo, w_up = self._weights(self.memberships(x))  # (n, c)
-        lo = np.einsum("ac,acr->ar", w_lo, self.coef)  # (n, 1 + 3n): row a of [E | M | C | D]
+        lo = np.einsum("ac,acr->ar", w_lo, self.coef)  # (n, 2 + 3n): row a of [E | M | C | D | f]
         up = np.einsum("ac,acr->ar", w_up, self.coef)
         mid, half = 0.5 * (lo + up), 0.5 * np.abs(up - lo)
-        E, dE = mid[:, 0], half[:, 0] + self.blur_y
+        phi = self.friction(x[n:2 * n])
+        E, dE = mid[:, 0] + mid[:, -1] * phi, half[:, 0] + half[:, -1] * np.abs(phi) + self.blur_y
         blocks = [(mid[:, 1 + i * n:1 + (i + 1) * n], half[:, 1 + i * n:1 + (i + 1) * n]) for i in range(3)]
         if self.decentralize != "full":
             # the coupling at the operating point (the training mean of x) moves into E: the intercepts of a full
@@ -169,7 +191,7 @@ class FuzzyModel:
                 E = E + (b - np.diag(np.diag(b))) @ self.x_mean[i * n:(i + 1) * n]
             blocks = [(np.diag(np.diag(b) / self.rga), np.diag(np.abs(np.diag(h) / self.rga))) for b, h in blocks]
         (M, dM), (C, dC), (D, dD) = blocks
-        return Crisp(M, C, D, E, dM, dC, dD, dE)
+        return Crisp(M, C, D, E, dM, dC, dD, dE, mid[:, -1])
 
     def save(self, path: Path) -> Path:
         """Write the model to ``path`` (.npz); the same model gives the same bytes."""
@@ -177,7 +199,7 @@ class FuzzyModel:
             path.parent.mkdir(parents=True, exist_ok=True)
             with open(path, "wb") as f:
                 np.savez(f, **{k: getattr(self, k) for k in _ARRAYS}, m=np.float64(self.m),
-                         blur_support=np.float64(self.blur_support),
+                         blur_support=np.float64(self.blur_support), friction_eps=np.float64(self.friction_eps),
                          decentralize=np.array(self.decentralize), info=np.array(json.dumps(self.info, sort_keys=True)))
         except OSError as exc:
             raise EnvironmentFailure(f"cannot write the fuzzy model {path}: {exc.strerror}") from None
@@ -193,9 +215,10 @@ class FuzzyModel:
             if not isinstance(data, np.lib.npyio.NpzFile):
                 raise ValueError("not an .npz archive")
             with data:
-                arrays = {k: data[k] for k in (*_ARRAYS, "m", "blur_support", "decentralize", "info")}
+                arrays = {k: data[k] for k in (*_ARRAYS, "m", "blur_support", "friction_eps", "decentralize", "info")}
             model = cls(*(arrays[k] for k in _ARRAYS[:5]), float(arrays["m"]), *(arrays[k] for k in _ARRAYS[5:]),
-                        decentralize=str(arrays["decentralize"]), blur_support=float(arrays["blur_support"]),
+                        friction_eps=float(arrays["friction_eps"]), decentralize=str(arrays["decentralize"]),
+                        blur_support=float(arrays["blur_support"]),
                         info=json.loads(str(arrays["info"])))
         except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
             raise ConfigError(f"'{path}' is not a fuzzy model ({type(exc).__name__})") from None
