@@ -134,7 +134,8 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
             q, dq = plant.q, plant.dq
             tau_hat = observer.estimate(q, dq, plant.applied)  # from the torque that brought the arm here
             if teleop:
-                step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_int=tau_int)
+                step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_int=tau_int, tau_ext_hat=tau_hat,
+                                 comp=observer.compensation())
             else:
                 step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_bounds=plant.torque_bounds())
             for data in step.outbox:

@@ -46,7 +46,7 @@ from common.config.teleop import TeleopSection
 from common.control.trajectory import Ramp, blended_offset
 from common.control.mode import MODE_CODE, MODES_BY_CODE, LinkAction, Mode, ModeFollower, SlaveSwitch, Transition
 from common.control.replay import Recording, Replay
-from common.control.tracker import TRACKERS, Tracker
+from common.control.tracker import TRACKERS, Demand, Tracker, TrackerContext
 from common.errors import ConfigError
 from common.physics.pinocchio_model import PinocchioModel
 from common.runtime.records import SlaveRecord
@@ -129,6 +129,8 @@ class SlaveCore:
         self.terminal_peak_J = 0.0
         self._phase_J = 0.0
         self._silent = zero
+        self._nan = np.full(n_dof, np.nan)
+        self._push_hat, self._comp = self._nan, zero
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, security: Security, session: int) -> "SlaveCore":
@@ -137,6 +139,8 @@ class SlaveCore:
         model = PinocchioModel(scenario.model_path(), scenario.robot.site)
         n, ts = model.n, scenario.scenario.ts_s
         r = scenario.robot
+        limits = np.asarray(r.velocity_limits_rad_s, dtype=float) if r.velocity_limits_rad_s else np.full(n, np.inf)
+        context = TrackerContext(model, scenario.tracker_arm(), ts, limits)
         if len(r.safe_damping_nms) not in (1, n):
             raise ConfigError(f"robot.safe_damping_nms needs 1 or {n} values, got {len(r.safe_damping_nms)}")
         own = dict(tp.params)["wave"]
@@ -144,7 +148,7 @@ class SlaveCore:
         return cls(n_dof=n, ts_s=ts, b=own.wave_impedance(n),
                    port=WavePort(ts, enabled=tp.enabled and t.channel == "wave",
                                  delay_rate_bound=own.delay_rate_bound),
-                   tracker=TRACKERS[t.tracker.name].build(t.tracker.params, model, ts), security=security,
+                   tracker=TRACKERS[t.tracker.name].build(t.tracker.params, context), security=security,
                    session=session, config=SharedConfig.of(scenario, n).digest(), teleop=t,
                    coupling_k=t.per_joint("coupling_k", n), coupling_b=t.per_joint("coupling_b", n),
                    safe_damping=np.broadcast_to(np.asarray(r.safe_damping_nms, dtype=float), (n,)).copy(),
@@ -165,9 +169,13 @@ class SlaveCore:
         return self.follower.mode_active
 
     def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray,
-             tau_int: np.ndarray) -> SlaveStep:
+             tau_int: np.ndarray, tau_ext_hat: np.ndarray | None = None, comp: np.ndarray | None = None) -> SlaveStep:
         """One control cycle. q [rad], dq [rad/s], shape (n,): the arm now; tau_int [N·m], shape (n,): the
-        interaction torque of the last step (what the recording keeps); now_ns: this node's clock [ns]."""
+        interaction torque of the last step (what the recording keeps); tau_ext_hat, comp [N·m], shape (n,): the
+        observer's estimate of the external torque and its capped compensation (none: NaN and zeros);
+        now_ns: this node's clock [ns]."""
+        self._push_hat = self._nan if tau_ext_hat is None else -tau_ext_hat
+        self._comp = self._silent if comp is None else comp
         transition = None
         pkt = self.rx.take(inbox)
         if pkt is not None:
@@ -250,12 +258,12 @@ class SlaveCore:
         if self.mode is Mode.AUTONOMOUS and self.replay is not None and self.link_action is not LinkAction.DAMP:
             q_ref, dq_ref, ddq_ref, tau_rec = self.replay.next(advance=self.link_action is not LinkAction.HOLD)
             self.q_ref, self._dq_ref = q_ref, dq_ref
-            tau = self.tracker.compute(q, dq, q_ref, dq_ref, ddq_ref)
+            tau = self.tracker.compute(q, dq, self._demand(q_ref, dq_ref, ddq_ref, True, tau_rec))
             return tau + tau_rec if self.cfg.replay_torque == "feedforward" else tau
         if self.mode is Mode.TELEOP and linked:
             if self.raw:
                 self.q_ref = self.q_mr
-                return self.tracker.compute(q, dq, self.q_mr, self.u_rx, zero)
+                return self.tracker.compute(q, dq, self._demand(self.q_mr, self.u_rx, zero, False, self._nan))
             target, rate = self.p, self.dp
             if self._handover is not None:  # from the replay's last target into the proxy
                 t = (self.cycle - self._handover[2]) * self.ts
@@ -265,9 +273,14 @@ class SlaveCore:
                     off_q, off_dq = blended_offset(self._handover[0], self._handover[1], t, self.cfg.replay_blend_s)
                     target, rate = target + off_q, rate + off_dq
             self.q_ref = target
-            return self.tracker.compute(q, dq, target, rate, zero)
+            pull = self.k_c * (self.p - q) + self.b_c * (self.dp - dq)  # what the coupling asks the arm to push
+            return self.tracker.compute(q, dq, self._demand(target, rate, zero, False, pull))
         self.q_ref = np.full(self.n, np.nan)
         return -self.safe_damping * dq
+
+    def _demand(self, q_ref: np.ndarray, dq_ref: np.ndarray, ddq_ref: np.ndarray, autonomous: bool,
+                push_goal: np.ndarray) -> Demand:
+        return Demand(q_ref, dq_ref, ddq_ref, autonomous, push_goal, self._push_hat, self._comp)
 
     def _switch(self, transition: Transition | None, q: np.ndarray, dq: np.ndarray) -> Transition | None:
         """Run the slave's actions of a mode change (docs/SHARED_CONTROL.md, "At each switch")."""

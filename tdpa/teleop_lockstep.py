@@ -74,7 +74,8 @@ def simulate_teleop(scenario: Scenario, *, up: LinkModel | None = None, down: Li
                             else f"non-finite {who} state")
         if diverged:
             break
-        ss = slave.step(now_ns=now, inbox=down_ch.receive(now), q=q, dq=dq, tau_int=tau_int)
+        ss = slave.step(now_ns=now, inbox=down_ch.receive(now), q=q, dq=dq, tau_int=tau_int, tau_ext_hat=tau_hat,
+                        comp=observer.compensation())
         for data in ss.outbox:
             up_ch.send(now, data)
         if slave.session_cycle >= 0:

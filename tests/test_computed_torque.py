@@ -10,7 +10,7 @@ import pytest
 
 from common.config.scenario import bundled_models_dir
 from common.control.computed_torque import ComputedTorque, ComputedTorqueConfig
-from common.control.tracker import TRACKERS
+from common.control.tracker import TRACKERS, Demand, TrackerContext
 from common.errors import ConfigError
 from common.physics.mujoco_plant import MujocoPlant
 from common.physics.pinocchio_model import PinocchioModel
@@ -26,7 +26,7 @@ def planar() -> PinocchioModel:
 
 
 def _tracker(model, **cfg) -> ComputedTorque:
-    return TRACKERS["computed_torque"].build(ComputedTorqueConfig(**cfg), model, TS)
+    return TRACKERS["computed_torque"].build(ComputedTorqueConfig(**cfg), TrackerContext(model, None, TS, np.inf))
 
 
 def _mujoco_id(path, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +84,7 @@ def _track(model, tracker, target, steps: int) -> np.ndarray:
     for k in range(steps):
         plant.sense()
         q_ref, dq_ref, ddq_ref = target(k * TS)
-        plant.apply(tracker.compute(plant.q, plant.dq, q_ref, dq_ref, ddq_ref))
+        plant.apply(tracker.compute(plant.q, plant.dq, Demand.of_positions(q_ref, dq_ref, ddq_ref)))
         errors[k] = target((k + 1) * TS)[0] - plant.q
     assert plant.saturated_steps == 0  # within the motors' limits: the law, not a clamp, is tested
     return errors
@@ -131,11 +131,12 @@ def test_the_law_is_ddq_ref_plus_kd_times_velocity_error_plus_kp_times_position_
     tracker = _tracker(_IdentityModel(), kp=(100.0, 4.0), kd=(20.0,))
     q, dq = np.array([0.1, 0.2]), np.array([1.0, -1.0])
     q_ref, dq_ref, ddq_ref = np.array([0.3, 0.1]), np.array([0.5, 0.0]), np.array([2.0, 3.0])
-    tau = tracker.compute(q, dq, q_ref, dq_ref, ddq_ref)
+    demand = Demand.of_positions(q_ref, dq_ref, ddq_ref)
+    tau = tracker.compute(q, dq, demand)
     np.testing.assert_allclose(tau, ddq_ref + 20.0 * (dq_ref - dq) + np.array([100.0, 4.0]) * (q_ref - q))
     tracker.reset()  # stateless
-    assert np.array_equal(tracker.compute(q, dq, q_ref, dq_ref, ddq_ref), tau)
-    assert not tracker.compute(q, dq, q, dq, np.zeros(2)).any()  # on target: nothing to correct
+    assert np.array_equal(tracker.compute(q, dq, demand), tau)
+    assert not tracker.compute(q, dq, Demand.of_positions(q, dq, np.zeros(2))).any()  # on target: nothing to correct
 
 
 @pytest.mark.parametrize("cfg, message", [

@@ -44,13 +44,15 @@ def test_every_key_of_every_table_is_documented() -> None:
     from common.config.observer import ObserverSection
     from common.control.computed_torque import ComputedTorqueConfig
     from common.control.disturbance_observer import DisturbanceObserverConfig
+    from common.control.nftsm import NftsmConfig
+    from common.control.ppc import PpcConfig
 
     found = {t.cls for t in tables()}
     assert found == {Scenario, ScenarioSection, RobotSection, ControllerSection,
                      CartesianImpedanceConfig, CartesianPDConfig, ReferenceSection, TdpaSection,
                      EnergyConfig, WaveConfig, LinkSection, FaultSection, TeleopSection, ModeSwitchSection,
                      TrackerSection, ComputedTorqueConfig, HumanConfig, ScriptSegment, ExcitationSection,
-                     ObserverSection, DisturbanceObserverConfig}
+                     ObserverSection, DisturbanceObserverConfig, NftsmConfig, PpcConfig}
     for table in tables():
         for f in table.keys:
             for item in ("unit", "valid", "meaning"):
@@ -61,7 +63,9 @@ def test_every_key_of_every_table_is_documented() -> None:
                         '## `[controller]` with `name = "cartesian_pd"`', "## `[reference]`", "## `[tdpa]`",
                         "## `[tdpa.energy]`", "## `[tdpa.wave]`", "## `[netem.up]` / `[netem.down]`",
                         "## `[[faults]]`", "## `[teleop]`", "## `[[teleop.switch]]`", "## `[teleop.tracker]`",
-                        '## `[teleop.tracker]` with `name = "computed_torque"`', "## `[teleop.human]`",
+                        '## `[teleop.tracker]` with `name = "computed_torque"`',
+                        '## `[teleop.tracker]` with `name = "nftsm"`', '## `[teleop.tracker.ppc]` with `name = "nftsm"`',
+                        "## `[teleop.human]`",
                         "## `[[teleop.human.script]]`", "## `[teleop.master_observer]`",
                         '## `[teleop.master_observer]` with `name = "disturbance"`', "## `[excitation]`",
                         "## `[observer]`", '## `[observer]` with `name = "disturbance"`']

@@ -5,12 +5,13 @@ naming what is valid."""
 from __future__ import annotations
 
 import mujoco
+import numpy as np
 import pytest
 
 from common.config.load import load_scenario, presets_dir
 from common.config.teleop import MODES
 from common.control.computed_torque import ComputedTorqueConfig
-from common.control.tracker import TRACKERS
+from common.control.tracker import TRACKERS, TrackerContext
 from common.errors import ConfigError
 from common.physics.pinocchio_model import PinocchioModel
 
@@ -45,7 +46,8 @@ def test_the_teleop_presets_load_and_fit_their_robot(name: str) -> None:
     assert t.tracker.name == "computed_torque" and isinstance(t.tracker.params, ComputedTorqueConfig)
     # the tracker builds for the robot (its gains fit the joints) and the master has the robot's joints
     model = PinocchioModel(sc.model_path(), sc.robot.site)
-    tracker = TRACKERS[t.tracker.name].build(t.tracker.params, model, sc.scenario.ts_s)
+    tracker = TRACKERS[t.tracker.name].build(t.tracker.params, TrackerContext(model, sc.tracker_arm(), sc.scenario.ts_s,
+                                                                                np.inf))
     assert tracker.kp.shape == (model.n,)
     assert mujoco.MjModel.from_xml_path(str(sc.master_path())).nv == model.n
     for key in ("coupling_k", "coupling_b", "master_damping_nms"):
@@ -100,7 +102,8 @@ def test_the_tracker_keys_reach_the_tracker() -> None:
     sc = load_scenario("planar-teleop", overrides=["teleop.tracker.kp=[100.0, 225.0]", "teleop.tracker.kd=[20.0]"])
     assert sc.teleop.tracker.params == ComputedTorqueConfig(kp=(100.0, 225.0), kd=(20.0,))
     model = PinocchioModel(sc.model_path(), sc.robot.site)
-    tracker = TRACKERS["computed_torque"].build(sc.teleop.tracker.params, model, sc.scenario.ts_s)
+    tracker = TRACKERS["computed_torque"].build(sc.teleop.tracker.params, TrackerContext(model, None, sc.scenario.ts_s,
+                                                                                          np.inf))
     assert tracker.kp.tolist() == [100.0, 225.0] and tracker.kd.tolist() == [20.0, 20.0]
 
 

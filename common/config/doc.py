@@ -64,11 +64,22 @@ def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = F
     intro = intro + ((inspect.cleandoc(cls.__doc__),) if paths != ("",) else ())
     out = [Table(paths, array, cls, tuple(keys), intro)] if keys else []
     for subtable, when, config in cls.plugin_tables() if hasattr(cls, "plugin_tables") else ():
-        out.append(Table(tuple(f"{p}.{subtable}" if subtable else p for p in paths), False, config,
-                         tuple(dataclasses.fields(config)), (inspect.cleandoc(config.__doc__),), when))
+        out += _plugin_tables(tuple(f"{p}.{subtable}" if subtable else p for p in paths), config, when)
     for (sub, sub_array), names in groups.items():
         sub_paths = tuple(f"{p}.{n}" if p else n for n in names for p in paths)
         out += tables(sub, sub_paths, sub_array, () if keys else intro)
+    return out
+
+
+def _plugin_tables(paths: tuple[str, ...], config: type, when: str) -> list[Table]:
+    """A plugin's keys at ``paths`` (under the condition ``when``), then each table it nests ([teleop.tracker.ppc])."""
+    hints = typing.get_type_hints(config)
+    fields = dataclasses.fields(config)
+    nested = [f for f in fields if dataclasses.is_dataclass(hints[f.name])]
+    out = [Table(paths, False, config, tuple(f for f in fields if f not in nested),
+                 (inspect.cleandoc(config.__doc__),), when)]
+    for f in nested:
+        out += _plugin_tables(tuple(f"{p}.{f.name}" for p in paths), hints[f.name], when)
     return out
 
 

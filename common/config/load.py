@@ -81,5 +81,5 @@ def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: l
     if seed is not None:
         _set(tree, ["scenario", "seed"], seed)
     scenario = dataclasses.replace(build(Scenario, tree), source=str(path))
-    scenario.check_observers()
+    scenario.check_models()
     return scenario

@@ -205,10 +205,22 @@ class Scenario:
         key = f"{'teleop.master_observer' if master else 'observer'}.fuzzy_model"
         return Arm(mjcf, self._resolve(name, key) if name else None)
 
-    def check_observers(self) -> None:
-        """A ConfigError now, not at 1 kHz, if an observer's fuzzy model is another arm's (or no model at all)."""
-        for master in (False, True) if self.teleop.enabled else (False,):
-            arm = self.observer_arm(master)
+    def tracker_arm(self) -> Arm:
+        """The arm the slave's tracker runs on: the robot's MJCF and the tracker's fuzzy model file, if it names one."""
+        name = getattr(self.teleop.tracker.params, "fuzzy_model", "")
+        return Arm(self.model_path(), self._resolve(name, "teleop.tracker.fuzzy_model") if name else None)
+
+    def check_models(self) -> None:
+        """A ConfigError now, not at 1 kHz: an observer's or the tracker's fuzzy model is another arm's (or no model
+        at all), or the tracker tracks torques the scenario has no observer to estimate."""
+        arms = [self.observer_arm()]
+        if self.teleop.enabled:
+            arms += [self.observer_arm(master=True), self.tracker_arm()]
+            ppc = getattr(self.teleop.tracker.params, "ppc", None)
+            if ppc is not None and ppc.enabled and self.observer.name == "none":
+                raise ConfigError(f'teleop.tracker "{self.teleop.tracker.name}" tracks torques with the observer\'s '
+                                  'estimate: set observer.name = "disturbance", or teleop.tracker.ppc.enabled = false')
+        for arm in arms:
             if arm.fuzzy is not None:
                 FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest())
 

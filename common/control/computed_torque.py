@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from common.config.fields import doc
-from common.control.tracker import TrackerPlugin, register
+from common.control.tracker import Demand, TrackerContext, TrackerPlugin, register
 from common.errors import ConfigError
 
 
@@ -31,9 +31,11 @@ class ComputedTorqueConfig:
 class ComputedTorque:
     """``tau = ID(q, dq, ddq_ref + K_d (dq_ref - dq) + K_p (q_ref - q))``, with ID the model's inverse
     dynamics without gravity (the plant adds g): the error obeys ``ë + K_d ė + K_p e = 0`` while the model
-    is right. K_p [1/s²], K_d [1/s], shape (n,) each."""
+    is right. K_p [1/s²], K_d [1/s], shape (n,) each. It tracks positions only: the demand's torques are not
+    its business."""
 
-    def __init__(self, cfg: ComputedTorqueConfig, model, ts_s: float) -> None:
+    def __init__(self, cfg: ComputedTorqueConfig, context: TrackerContext) -> None:
+        model = context.model
         n = model.n
         for key in ("kp", "kd"):
             if len(getattr(cfg, key)) not in (1, n):
@@ -42,9 +44,9 @@ class ComputedTorque:
         self.kp = np.broadcast_to(np.asarray(cfg.kp, dtype=float), (n,)).copy()
         self.kd = np.broadcast_to(np.asarray(cfg.kd, dtype=float), (n,)).copy()
 
-    def compute(self, q: np.ndarray, dq: np.ndarray, q_ref: np.ndarray, dq_ref: np.ndarray,
-                ddq_ref: np.ndarray) -> np.ndarray:
-        return self.model.inverse_dynamics(q, dq, ddq_ref + self.kd * (dq_ref - dq) + self.kp * (q_ref - q))
+    def compute(self, q: np.ndarray, dq: np.ndarray, demand: Demand) -> np.ndarray:
+        d = demand
+        return self.model.inverse_dynamics(q, dq, d.ddq_ref + self.kd * (d.dq_ref - dq) + self.kp * (d.q_ref - q))
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""

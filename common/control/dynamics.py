@@ -58,6 +58,12 @@ class Dynamics(Protocol):
         Coulomb's set-valued law made continuous: ``f (1 - |tanh(q̇ / ε)|)``, all of ±f at rest, none when
         sliding."""
 
+    def feedforward(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dq_r: np.ndarray,
+                    ddq_r: np.ndarray) -> np.ndarray:
+        """A tracker's model torque [N·m], shape (n,), for the reference velocity dq_r [rad/s] and acceleration
+        ddq_r [rad/s²] at the arm's q, dq, ddq, shape (n,) each (Slotine–Li): ``M q̈_r + C(q, q̇) q̇_r`` plus the
+        joints' damping and dry friction at q̇_r (the reference's sign, which does not chatter at rest)."""
+
 
 def stick_slack(size: np.ndarray, dq: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
     """(the dry friction's smooth value ``size · tanh(q̇ / ε)``, its slack ``|size| (1 - |tanh(q̇ / ε)|)``) [N·m],
@@ -83,6 +89,7 @@ class RigidBodyDynamics:
         self.rbd = PinocchioModel(mjcf, site=arm.site(0).name)  # its kinematics need a frame; the dynamics do not
         self.friction = arm.dof_frictionloss.copy()
         self._crba = pinocchio.crba
+        self._coriolis = pinocchio.computeCoriolisMatrix
         self._zero = np.zeros(self.rbd.n)
 
     def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -91,6 +98,15 @@ class RigidBodyDynamics:
         M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
         dry, slack = stick_slack(self.friction, dq, FRICTION_EPS_RAD_S)
         return M, self.rbd.inverse_dynamics(q, dq, self._zero) + dry, slack
+
+    def feedforward(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dq_r: np.ndarray,
+                    ddq_r: np.ndarray) -> np.ndarray:
+        m, d = self.rbd.model, self.rbd.data
+        M = self._crba(m, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        C = self._coriolis(m, d, q, dq)
+        dry = stick_slack(self.friction, dq_r, FRICTION_EPS_RAD_S)[0]
+        return M @ ddq_r + C @ dq_r + m.damping * dq_r + dry
 
 
 class FuzzyDynamics:
@@ -125,6 +141,16 @@ class FuzzyDynamics:
         M = (V * np.maximum(w, self._floor)) @ V.T
         h = (c.M - M) @ ddq + c.C @ dq + c.D @ q + c.E
         return M, h, stick_slack(c.F, dq, self.model.friction_eps)[1]
+
+    def feedforward(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dq_r: np.ndarray,
+                    ddq_r: np.ndarray) -> np.ndarray:
+        """The crisp model's own M (a feedforward inverts nothing) and C at x, its D q and E, with E's dry
+        friction moved to q̇_r."""
+        n, x = self.model.n_dof, self._x
+        x[:n], x[n:2 * n], x[2 * n:] = ddq, dq, q
+        c = self.model.crisp(x)
+        eps = self.model.friction_eps
+        return c.M @ ddq_r + c.C @ dq_r + c.D @ q + c.E + c.F * (coulomb(dq_r, eps) - coulomb(dq, eps))
 
 
 def _mujoco_model(mjcf: Path):

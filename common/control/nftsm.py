@@ -1,0 +1,242 @@
+"""The second paper's nonsingular fast terminal sliding-mode (NFTSM) tracker with prescribed-performance torque
+tracking, in the reference-velocity form (Slotine–Li) we can defend (docs/SHARED_CONTROL.md, "NFTSM").
+
+Per joint, with the target x* (the proxy in tele-operation, the replay in autonomous mode):
+
+    r = q - x*,   γ₂ = Sat'(ϖ / |r|)                       (42), per joint
+    q̇_r = ẋ* - α₁ sig(r)^γ₁ - α₂ sig(r)^γ₂               (clamped to the joints' speed limits)
+    s = k (q̇ - q̇_r)                                        (37), with the velocity term's sign of (37)
+    q̈_r = ẍ* - (α₁ γ₁ |r|^(γ₁-1) + α₂ γ₂ |r|^(γ₂-1)) ∘ ṙ
+    τ = M q̈_r + C q̇_r + D q + E - sat(τ̂_ext) - c₁ sig(s)^δ₁ - c₂ sig(s)^δ₂ - c₃ s + c₄ ϵ  [- ς s + θ̂]
+
+``sig(x)^a = sign(x) |x|^a``. The model feedforward ``M q̈_r + C q̇_r + D q + E`` is the rigid-body model's or
+the crisp fuzzy model's (common/control/dynamics.py: ``Dynamics.feedforward``); ``sat(τ̂_ext)`` is the
+observer's estimate with its cap (its ``comp_limit_nm``); ϵ is the torque-tracking term of the funnel
+(common/control/ppc.py) on ``ℇ = push_goal - push_hat``; ``(c₁, c₂, c₃, c₄)`` are the tele-operation gains
+and ``(c₅, c₆, c₇, c₈)`` the autonomous ones. The optional adaptive term is (58) with ``Y = I``, which the paper
+leaves unspecified: ``θ̂' = -Λ s - σ θ̂``, a σ-modification towards θ* = 0 at its own rate σ (the paper's Λ
+multiplies both terms).
+
+Where this differs from the printed equations, and why:
+
+* the paper feeds the robot's own measured acceleration back ((52), (56)–(57)), which makes the law an
+  identity in continuous time and an integrator on s in discrete time; here q̈ appears only through the
+  reference's q̈_r, as in Slotine–Li, and the closed loop is ``(M/k) ṡ + (C/k) s = -c₁ sig(s)^δ₁ - … + Δ``;
+* (40)–(41) flip the sign of the velocity term; we use (37)'s;
+* (43)'s ``e_ref = q_ref - q_s`` makes the autonomous law positive feedback; both modes here use
+  ``r = q - x*``, one surface;
+* the compensation is capped: against a rigid wall, compensation plus a persistent position error is integral
+  action through the observer and winds up to the torque limit.
+
+The reaching time to s = 0 and the sliding time to the ϖ-ball are bounded by :meth:`Nftsm.sliding_time_bound_s`
+(the paper's (67)–(68), with the factor of Lemma 1 it drops). Inside the ϖ-ball both exponents exceed 1, so
+convergence there is asymptotic only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.config.fields import choice, doc, one_of, positive
+from common.control.dynamics import Arm, Dynamics, FuzzyDynamics, RigidBodyDynamics
+from common.control.ppc import Funnel, PpcConfig
+from common.control.tracker import Demand, TrackerContext, TrackerPlugin, register
+from common.errors import ConfigError
+from common.physics.fuzzy_model import FuzzyModel
+
+MODELS: tuple[str, ...] = ("rbd", "fuzzy")
+_GAINS = ("alpha1", "alpha2", "c1", "c2", "c3", "c4", "c5", "c6", "c7", "c8")
+
+
+@dataclass(frozen=True)
+class NftsmConfig:
+    """The NFTSM tracker's keys (common/control/nftsm.py); each gain is 1 value or one per joint."""
+
+    model: str = field(default="rbd", metadata=doc(
+        "—", one_of(MODELS), 'The feedforward: "rbd", the rigid-body model of the MJCF (its armature, damping '
+        'and friction); "fuzzy", the crisp fuzzy model of fuzzy_model.'))
+    fuzzy_model: str = field(default="", metadata=doc(
+        "—", 'a MODEL.npz of `tdpa identify`; required for model = "fuzzy"', "The fuzzy model (relative to the "
+        "config's folder, else the working directory); one of another arm is refused when the scenario loads."))
+    k: float = field(default=1.0, metadata=doc(
+        "—", "> 0, finite", "The sliding variable's scale, s = k (q̇ - q̇_r)."))
+    alpha1: tuple[float, ...] = field(default=(10.0,), metadata=doc(
+        "rad^(1-γ₁)/s", "each > 0, finite", "α₁, the surface's fast term (large errors)."))
+    alpha2: tuple[float, ...] = field(default=(10.0,), metadata=doc(
+        "rad^(1-γ₂)/s", "each > 0, finite", "α₂, the surface's terminal term (small errors)."))
+    gamma1: float = field(default=1.2, metadata=doc("—", "> 1, finite", "γ₁, the fast term's exponent."))
+    varpi: float = field(default=0.01, metadata=doc(
+        "rad", "> 0, finite", "ϖ: the ball inside which γ₂ exceeds 1 (the finite-time claims end there)."))
+    varpi_1: float = field(default=0.4, metadata=doc("—", "0 < ϖ₁ < ϖ₂ < 1", "γ₂'s least value, far out."))
+    varpi_2: float = field(default=0.9, metadata=doc("—", "0 < ϖ₁ < ϖ₂ < 1", "γ₂'s largest value outside ϖ."))
+    varpi_3: float = field(default=1.1, metadata=doc("—", "1 < ϖ₃ < ϖ₄", "γ₂'s least value inside ϖ."))
+    varpi_4: float = field(default=5.0, metadata=doc("—", "1 < ϖ₃ < ϖ₄", "γ₂'s largest value, at the target."))
+    delta1: float = field(default=1.8, metadata=doc("—", "> 1, finite", "δ₁, the reaching law's fast exponent."))
+    delta2: float = field(default=0.2, metadata=doc("—", "in (0, 1)", "δ₂, the reaching law's terminal exponent."))
+    c1: tuple[float, ...] = field(default=(1.0,), metadata=doc(
+        "N·m/(rad/s)^δ₁", "each >= 0, finite", "Tele-operation: the reaching law's fast gain."))
+    c2: tuple[float, ...] = field(default=(1.0,), metadata=doc(
+        "N·m/(rad/s)^δ₂", "each >= 0, finite", "Tele-operation: the reaching law's terminal gain."))
+    c3: tuple[float, ...] = field(default=(5.0,), metadata=doc(
+        "N·m·s/rad", "each >= 0, finite", "Tele-operation: the linear gain on s."))
+    c4: tuple[float, ...] = field(default=(0.5,), metadata=doc(
+        "—", "each >= 0, finite", "Tele-operation: the torque-tracking gain on ϵ."))
+    c5: tuple[float, ...] = field(default=(1.0,), metadata=doc(
+        "N·m/(rad/s)^δ₁", "each >= 0, finite", "Autonomous mode: as c1."))
+    c6: tuple[float, ...] = field(default=(1.0,), metadata=doc(
+        "N·m/(rad/s)^δ₂", "each >= 0, finite", "Autonomous mode: as c2."))
+    c7: tuple[float, ...] = field(default=(5.0,), metadata=doc(
+        "N·m·s/rad", "each >= 0, finite", "Autonomous mode: as c3."))
+    c8: tuple[float, ...] = field(default=(0.5,), metadata=doc(
+        "—", "each >= 0, finite", "Autonomous mode: as c4."))
+    compensate: bool = field(default=True, metadata=doc(
+        "—", "true, false", "Subtract the observer's capped estimate of the external torque."))
+    adaptive: bool = field(default=False, metadata=doc(
+        "—", "true, false", "The adaptive term (58) with Y = I: -ς s + θ̂."))
+    adapt_rate: float = field(default=1.0, metadata=doc(
+        "N·m/rad", "> 0, finite", "Λ in θ̂' = -Λ s - σ θ̂."))
+    adapt_leak: float = field(default=1.0, metadata=doc(
+        "1/s", ">= 0, finite", "σ: the σ-modification's pull of θ̂ towards 0."))
+    adapt_damping: float = field(default=0.01, metadata=doc(
+        "N·m·s/rad", ">= 0, finite", "ς: the adaptive term's extra damping on s."))
+    ppc: PpcConfig = field(default_factory=PpcConfig, metadata=doc(
+        "—", "a table", "Prescribed-performance torque tracking ([teleop.tracker.ppc], below)."))
+
+    def __post_init__(self) -> None:
+        choice(self.model, MODELS, "model")
+        if self.model == "fuzzy" and not self.fuzzy_model:
+            raise ConfigError('model = "fuzzy" needs fuzzy_model: a MODEL.npz of tdpa identify')
+        for key in ("k", "varpi"):
+            positive(getattr(self, key), key)
+        for key in _GAINS:
+            values = getattr(self, key)
+            least = 0.0 if key.startswith("c") else math.ulp(0.0)  # the α must be > 0, the c >= 0
+            if not values or any(not (math.isfinite(v) and v >= least) for v in values):
+                raise ConfigError(f"{key} = {list(values)} must be one or more values {'>= 0' if least == 0.0 else '> 0'}"
+                                  " and finite")
+        if not (self.gamma1 > 1.0 and math.isfinite(self.gamma1)):
+            raise ConfigError(f"gamma1 = {self.gamma1} must be > 1 and finite")
+        if not 0.0 < self.varpi_1 < self.varpi_2 < 1.0 < self.varpi_3 < self.varpi_4 < math.inf:
+            raise ConfigError("varpi_1..4 must satisfy 0 < varpi_1 < varpi_2 < 1 < varpi_3 < varpi_4, got "
+                              f"{self.varpi_1}, {self.varpi_2}, {self.varpi_3}, {self.varpi_4}")
+        if not (self.delta1 > 1.0 and math.isfinite(self.delta1) and 0.0 < self.delta2 < 1.0):
+            raise ConfigError(f"delta1 = {self.delta1} must be > 1 and delta2 = {self.delta2} in (0, 1)")
+        positive(self.adapt_rate, "adapt_rate")
+        positive(self.adapt_leak, "adapt_leak", allow_zero=True)
+        positive(self.adapt_damping, "adapt_damping", allow_zero=True)
+
+
+def sig(x: np.ndarray, a: np.ndarray | float) -> np.ndarray:
+    """``sign(x) |x|^a``, elementwise."""
+    return np.sign(x) * np.abs(x) ** a
+
+
+def gamma2(r: np.ndarray, cfg: NftsmConfig) -> np.ndarray:
+    """(42) per joint: ``clip(ϖ/|r|, ϖ₁, ϖ₂)`` outside the ϖ-ball, ``clip(ϖ/|r|, ϖ₃, ϖ₄)`` inside it; shape of r."""
+    a = np.abs(r)
+    ratio = np.divide(cfg.varpi, a, out=np.full_like(a, np.inf), where=a > 0.0)
+    return np.where(a >= cfg.varpi, np.clip(ratio, cfg.varpi_1, cfg.varpi_2), np.clip(ratio, cfg.varpi_3, cfg.varpi_4))
+
+
+class Nftsm:
+    """The tracker (module docstring) on ``dynamics`` for n joints at the period ``ts_s`` [s], with the joints'
+    speed limits ``velocity_limits`` [rad/s], shape (n,)."""
+
+    def __init__(self, cfg: NftsmConfig, dynamics: Dynamics, n: int, ts_s: float,
+                 velocity_limits: np.ndarray) -> None:
+        for key in _GAINS:
+            if len(getattr(cfg, key)) not in (1, n):
+                raise ConfigError(f"teleop.tracker.{key} needs 1 or {n} values, got {len(getattr(cfg, key))}")
+        self.cfg = cfg
+        self.dynamics = dynamics
+        self.n = n
+        self.ts = ts_s
+        self.v_max = np.asarray(velocity_limits, dtype=float)
+        g = {key: np.broadcast_to(np.asarray(getattr(cfg, key), dtype=float), (n,)).copy() for key in _GAINS}
+        self.alpha1, self.alpha2 = g["alpha1"], g["alpha2"]
+        self.gains = {False: tuple(g[f"c{i}"] for i in (1, 2, 3, 4)), True: tuple(g[f"c{i}"] for i in (5, 6, 7, 8))}
+        self.funnel = Funnel(cfg.ppc, n, ts_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self.theta = np.zeros(self.n)  # θ̂ [N·m], the adaptive term
+        self._dq: np.ndarray | None = None
+        self._autonomous: bool | None = None
+        self._touching = False
+        self.s = np.zeros(self.n)
+        self.r = np.zeros(self.n)
+
+    def compute(self, q: np.ndarray, dq: np.ndarray, demand: Demand) -> np.ndarray:
+        cfg, d = self.cfg, demand
+        ddq = np.zeros(self.n) if self._dq is None else (dq - self._dq) / self.ts
+        self._dq = dq.copy()
+        r = q - d.q_ref
+        g2 = gamma2(r, cfg)
+        a = np.abs(r)
+        dq_r = d.dq_ref - self.alpha1 * sig(r, cfg.gamma1) - self.alpha2 * sig(r, g2)
+        dr = dq - d.dq_ref
+        # |r|^(γ₂-1) is bounded by the schedule: γ₂ < 1 only outside ϖ, where it is (ϖ/ϖ₁)^(ϖ₁-1) at most
+        slope = self.alpha1 * cfg.gamma1 * a ** (cfg.gamma1 - 1.0) + self.alpha2 * g2 * a ** (g2 - 1.0)
+        ddq_r = d.ddq_ref - slope * dr
+        over = np.abs(dq_r) > self.v_max  # the reference speed stays within the joints' limits
+        if over.any():
+            dq_r = np.clip(dq_r, -self.v_max, self.v_max)
+            ddq_r = np.where(over, 0.0, ddq_r)
+        s = cfg.k * (dq - dq_r)
+        self.r, self.s = r, s
+        c1, c2, c3, c4 = self.gains[d.autonomous]
+        tau = self.dynamics.feedforward(q, dq, ddq, dq_r, ddq_r)
+        tau = tau - c1 * sig(s, cfg.delta1) - c2 * sig(s, cfg.delta2) - c3 * s
+        if cfg.compensate:
+            tau = tau - d.comp
+        if cfg.ppc.enabled and np.isfinite(d.push_goal).all() and np.isfinite(d.push_hat).all():
+            err = d.push_goal - d.push_hat
+            touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)
+            if d.autonomous != self._autonomous or (touching and not self._touching):
+                self.funnel.reset(err)  # at each switch and at contact onset
+            self._touching = touching
+            tau = tau + c4 * self.funnel.step(err)
+        self._autonomous = d.autonomous
+        if cfg.adaptive:
+            tau = tau - cfg.adapt_damping * s + self.theta
+            self.theta = self.theta - self.ts * (cfg.adapt_rate * s + cfg.adapt_leak * self.theta)
+        return tau
+
+    def sliding_time_bound_s(self, m_max: float) -> float:
+        """The bound [s] on the time from any state to the ϖ-ball, with an exact model and no disturbance, for an
+        arm whose inertia's largest eigenvalue is ``m_max`` [kg·m²], in tele-operation (docs/SHARED_CONTROL.md):
+
+        * reaching s = 0: with ``V = ½ sᵀ (M/k) s``, ``V' <= -R V^((1+δ₁)/2) - Z V^((1+δ₂)/2)``,
+          ``R = min c₁ · n^((1-δ₁)/2) (2k/m_max)^((1+δ₁)/2)`` (the factor of Lemma 1 the paper drops) and
+          ``Z = min c₂ (2k/m_max)^((1+δ₂)/2)``; so ``T_r <= 2/(R (δ₁-1)) + 2/(Z (1-δ₂))``, (67);
+        * sliding to |r| = ϖ on s = 0: ``ṙ = -α₁ sig(r)^γ₁ - α₂ sig(r)^γ₂`` with γ₂ <= ϖ₂ out there, so
+          ``T_s <= 1/(α₁ (γ₁-1)) + 1/(α₂ (1-ϖ₂))``, (68) with its γ̄₂ = ϖ₂.
+
+        Infinite when c₁ or c₂ is 0 on some joint. The speed clamp and the torque limits are outside it."""
+        cfg, n = self.cfg, self.n
+        c1, c2 = self.gains[False][:2]
+        scale = 2.0 * cfg.k / m_max
+        big_r = float(c1.min()) * n ** ((1.0 - cfg.delta1) / 2.0) * scale ** ((1.0 + cfg.delta1) / 2.0)
+        big_z = float(c2.min()) * scale ** ((1.0 + cfg.delta2) / 2.0)
+        if big_r <= 0.0 or big_z <= 0.0:
+            return math.inf
+        t_r = 2.0 / (big_r * (cfg.delta1 - 1.0)) + 2.0 / (big_z * (1.0 - cfg.delta2))
+        t_s = 1.0 / (float(self.alpha1.min()) * (cfg.gamma1 - 1.0)) + 1.0 / (float(self.alpha2.min()) * (1.0 - cfg.varpi_2))
+        return t_r + t_s
+
+    @classmethod
+    def from_config(cls, cfg: NftsmConfig, context: TrackerContext) -> "Nftsm":
+        arm: Arm = context.arm
+        if cfg.model == "fuzzy":
+            if arm.fuzzy is None:
+                raise ConfigError('teleop.tracker model = "fuzzy" needs its fuzzy_model')
+            dynamics: Dynamics = FuzzyDynamics(FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest()))
+        else:
+            dynamics = RigidBodyDynamics(arm.mjcf)
+        return cls(cfg, dynamics, context.model.n, context.ts_s, context.velocity_limits)
+
+
+register(TrackerPlugin("nftsm", NftsmConfig, Nftsm.from_config))

@@ -1,0 +1,99 @@
+"""Prescribed-performance torque tracking, the second paper's (47)–(51) (docs/SHARED_CONTROL.md): a funnel
+``ϰ(t)`` that the torque-tracking error ``ℇ`` must stay inside, and the tangent transform that turns ℇ into
+the NFTSM law's torque-tracking term ``ϵ`` (common/control/nftsm.py), which grows without bound as ℇ nears
+the funnel's wall.
+
+    ϰ(t) = (ϰ0 - ϰ∞) e^(-ı t) + ϰ∞,    ϵ = ℇ + ϰ∞ tan(π ξ / (2 p)),   ξ = ℇ / ϰ(t),
+
+per joint, with t the time since the funnel's last reset. Three choices of ours, each where the paper is
+silent or ill-posed:
+
+* the paper adds the dimensionless ``R(ξ) = tan(π ξ / (2p))`` to a torque; we scale it by ϰ∞, so that ϵ is a
+  torque [N·m] whatever the units, and its gain on small errors still grows as the funnel narrows;
+* in discrete time ℇ can leave the funnel within a step (contact onset, a sharp delay), where the tangent
+  would flip sign; ``|ξ / p|`` is clamped to ``clamp`` and each step it acts on is counted as a violation;
+* the funnel is reset (t = 0, ``ϰ0`` at least ``|ℇ| / (p · reset_margin)``) at each mode switch and at contact
+  onset, which the caller signals: a funnel that had narrowed in free motion would otherwise be violated by
+  the first contact. The paper's asymmetric bound ``h`` of (47) cannot be expressed with its symmetric (50),
+  so we leave it out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from common.config.fields import doc, positive
+from common.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class PpcConfig:
+    """Prescribed-performance torque tracking (common/control/ppc.py)."""
+
+    enabled: bool = field(default=True, metadata=doc(
+        "—", "true, false", "Torque tracking: without it the law tracks positions only (the paper's [16]-like "
+        "baseline)."))
+    kappa0_nm: float = field(default=5.0, metadata=doc(
+        "N·m", "> kappa_inf_nm, finite", "ϰ0: the funnel's half-width at a reset (raised to the error there when "
+        "that is larger)."))
+    kappa_inf_nm: float = field(default=0.5, metadata=doc(
+        "N·m", "> 0, finite", "ϰ∞: the funnel's final half-width."))
+    rate_1_s: float = field(default=5.0, metadata=doc(
+        "1/s", "> 0, finite", "ı: how fast the funnel narrows."))
+    p: float = field(default=1.0, metadata=doc(
+        "—", "> 0, finite", "The tangent's range: R(ξ) = tan(π ξ / (2p)) on |ξ| < p."))
+    clamp: float = field(default=0.98, metadata=doc(
+        "—", "in (0, 1)", "The largest |ξ / p| the tangent is evaluated at; a step clamped is a violation."))
+    reset_margin: float = field(default=0.5, metadata=doc(
+        "—", "in (0, 1)", "At a reset ϰ0 is at least |ℇ| / (p · reset_margin): the error starts inside."))
+    contact_nm: float = field(default=0.5, metadata=doc(
+        "N·m", "> 0, finite", "Contact onset: the estimated push's largest joint rises above this (it resets "
+        "the funnel)."))
+
+    def __post_init__(self) -> None:
+        for key in ("kappa0_nm", "kappa_inf_nm", "rate_1_s", "p", "contact_nm"):
+            positive(getattr(self, key), key)
+        if not self.kappa0_nm > self.kappa_inf_nm:
+            raise ConfigError(f"kappa0_nm = {self.kappa0_nm} must exceed kappa_inf_nm = {self.kappa_inf_nm}")
+        for key in ("clamp", "reset_margin"):
+            if not 0.0 < getattr(self, key) < 1.0:
+                raise ConfigError(f"{key} = {getattr(self, key)} must lie in (0, 1)")
+
+
+class Funnel:
+    """The funnel and the transform of n joints' torque-tracking error (module docstring), stepped at ``ts_s``
+    [s]. ``violations``: the steps at which the clamp acted (any joint)."""
+
+    def __init__(self, cfg: PpcConfig, n: int, ts_s: float) -> None:
+        self.cfg = cfg
+        self.n = n
+        self.ts = ts_s
+        self.violations = 0
+        self.resets = 0
+        self._t = 0.0
+        self._kappa0 = np.full(n, cfg.kappa0_nm)
+
+    def kappa(self) -> np.ndarray:
+        """ϰ(t) [N·m], shape (n,), now."""
+        c = self.cfg
+        return (self._kappa0 - c.kappa_inf_nm) * math.exp(-c.rate_1_s * self._t) + c.kappa_inf_nm
+
+    def reset(self, err: np.ndarray) -> None:
+        """Start the funnel again (t = 0) around the error ``err`` [N·m], shape (n,)."""
+        c = self.cfg
+        self._t = 0.0
+        self._kappa0 = np.maximum(c.kappa0_nm, np.abs(err) / (c.p * c.reset_margin))
+        self.resets += 1
+
+    def step(self, err: np.ndarray) -> np.ndarray:
+        """ϵ [N·m], shape (n,), of the error ``err`` [N·m], shape (n,), this step; then time moves on a step."""
+        c = self.cfg
+        xi = err / self.kappa() / c.p
+        clamped = np.clip(xi, -c.clamp, c.clamp)
+        if np.any(clamped != xi):
+            self.violations += 1
+        self._t += self.ts
+        return err + c.kappa_inf_nm * np.tan(0.5 * math.pi * clamped)

@@ -1,0 +1,153 @@
+"""The NFTSM tracker (common/control/nftsm.py) on a known coupled arm, and its prescribed-performance torque
+tracking (common/control/ppc.py): the γ₂ schedule, the sliding time against its bound, the speed clamp, and a
+push held against a wall through the observer."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from common.config.load import load_scenario, presets_dir
+from common.control.nftsm import Nftsm, NftsmConfig, gamma2
+from common.control.ppc import Funnel, PpcConfig
+from common.control.tracker import TRACKERS, Demand
+from common.errors import ConfigError
+
+TS = 1e-3
+
+
+class _CoupledArm:
+    """M q̈ + D q̇ = τ + τ_ext, with a constant, strongly coupled M [kg·m²] and D [N·m·s/rad]: the model is exact."""
+
+    M = np.array([[1.0, 0.6], [0.6, 0.5]])
+    D = np.array([0.5, 0.2])
+
+    def terms(self, q, dq, ddq):
+        return self.M, self.D * dq, np.zeros(2)
+
+    def feedforward(self, q, dq, ddq, dq_r, ddq_r):
+        return self.M @ ddq_r + self.D * dq_r
+
+    def step(self, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """dq after one step of tau [N·m] (the damping implicit, as MuJoCo's)."""
+        return dq + TS * np.linalg.solve(self.M + TS * np.diag(self.D), tau - self.D * dq)
+
+
+def _nftsm(arm=None, limits=np.inf, **cfg) -> Nftsm:
+    return Nftsm(NftsmConfig(**cfg), arm or _CoupledArm(), 2, TS, np.full(2, limits))
+
+
+def test_gamma2_follows_the_schedule_of_42() -> None:
+    cfg = NftsmConfig()  # ϖ = 0.01, ϖ₁..₄ = 0.4, 0.9, 1.1, 5
+    r = np.array([1.0, 0.0111, 0.0101, 0.0099, 0.005, 0.001, 0.0, -1.0])
+    assert gamma2(r, cfg).tolist() == pytest.approx([0.4, 0.9, 0.9, 1.1, 2.0, 5.0, 5.0, 0.4])
+
+
+def test_a_target_step_reaches_the_varpi_ball_within_the_bound_and_then_keeps_converging() -> None:
+    """0.05 rad on both joints at rest, exact model: s = 0 is reached, then r slides to ϖ within the bound of
+    (67)-(68), and on to ϖ/10 (only asymptotically: both exponents exceed 1 there)."""
+    arm = _CoupledArm()
+    tracker = _nftsm(arm)
+    q, dq = np.zeros(2), np.zeros(2)
+    target = Demand.of_positions(np.full(2, 0.05), np.zeros(2), np.zeros(2))
+    reach = tenth = None
+    for k in range(5000):
+        tau = tracker.compute(q, dq, target)
+        dq = arm.step(dq, tau)
+        q = q + TS * dq
+        err = np.abs(q - 0.05).max()
+        if reach is None and err <= tracker.cfg.varpi:
+            reach = (k + 1) * TS
+        if reach is not None and err <= tracker.cfg.varpi / 10:
+            tenth = (k + 1) * TS
+            break
+    bound = tracker.sliding_time_bound_s(float(np.linalg.eigvalsh(arm.M).max()))
+    assert reach is not None and tenth is not None, (reach, tenth)
+    assert reach <= bound and tenth > reach, (reach, bound)
+    assert math.isinf(_nftsm(c2=(0.0,)).sliding_time_bound_s(1.0))  # no terminal reaching term: no bound
+
+
+def test_the_reference_velocity_stays_within_the_joints_speed_limits() -> None:
+    tracker = _nftsm(limits=0.2)
+    far = Demand.of_positions(np.array([1.0, -1.0]), np.zeros(2), np.zeros(2))
+    tracker.compute(np.zeros(2), np.zeros(2), far)
+    # s = k (q̇ - q̇_r) at rest: the reference speed is what the clamp let through
+    assert np.abs(tracker.s).tolist() == pytest.approx([0.2, 0.2])
+    unclamped = _nftsm()
+    unclamped.compute(np.zeros(2), np.zeros(2), far)
+    assert np.abs(unclamped.s).min() > 10.0
+
+
+def _against_a_wall(ppc: bool, steps: int = 4000) -> tuple[np.ndarray, Nftsm]:
+    """The arm held still by a wall it is asked 5 mm into, and to push it with 2 N·m on joint 1: all the
+    torque goes into the wall, and the observer sees it after a first-order lag of 20 ms (its estimate, capped
+    at 5 N·m, compensated). The estimated push per step, shape (steps, 2)."""
+    tracker = _nftsm(ppc=PpcConfig(enabled=ppc, kappa0_nm=3.0, kappa_inf_nm=0.2))
+    q = dq = np.zeros(2)
+    goal = np.array([2.0, 0.0])
+    push_hat = np.zeros(2)
+    pushes = np.empty((steps, 2))
+    for k in range(steps):
+        demand = Demand(np.array([0.005, 0.0]), np.zeros(2), np.zeros(2), False, goal, push_hat,
+                        np.clip(-push_hat, -5.0, 5.0))
+        tau = tracker.compute(q, dq, demand)
+        push_hat = push_hat + TS / 0.02 * (tau - push_hat)
+        pushes[k] = push_hat
+    return pushes, tracker
+
+
+def test_the_funnel_holds_the_push_the_channel_asks_for_and_without_it_the_compensation_winds_up() -> None:
+    pushes, tracker = _against_a_wall(ppc=True)
+    funnel = tracker.funnel
+    assert funnel.resets >= 1 and funnel.violations == 0
+    assert abs(pushes[-1, 0] - 2.0) < tracker.cfg.ppc.p * tracker.cfg.ppc.kappa_inf_nm
+    free, _ = _against_a_wall(ppc=False)
+    assert free[-1, 0] > 4.0  # compensation plus the position error: integral action, up to the cap and beyond
+
+
+def test_the_funnel_narrows_resets_around_the_error_and_counts_the_steps_it_clamps() -> None:
+    cfg = PpcConfig(kappa0_nm=4.0, kappa_inf_nm=0.5, rate_1_s=10.0)
+    f = Funnel(cfg, 1, TS)
+    assert f.kappa()[0] == pytest.approx(4.0)
+    assert f.step(np.zeros(1))[0] == 0.0
+    for _ in range(999):
+        f.step(np.zeros(1))
+    assert f.kappa()[0] == pytest.approx(0.5 + 3.5 * math.exp(-10.0), rel=1e-9)
+    e = f.step(np.array([0.2]))[0]
+    assert e > 0.2 and f.step(np.array([-0.2]))[0] == pytest.approx(-e, rel=1e-3)  # odd, and beyond ℇ
+    f.step(np.array([3.0]))  # outside the narrowed funnel: clamped
+    assert f.violations == 1
+    f.reset(np.array([3.0]))
+    assert f.kappa()[0] == pytest.approx(3.0 / (cfg.p * cfg.reset_margin))  # the error starts inside
+    f.step(np.array([3.0]))
+    assert f.violations == 1
+
+
+def _nftsm_preset(tmp_path) -> Path:
+    """planar-teleop with the NFTSM tracker (its own keys only) in place of computed torque."""
+    text = (presets_dir() / "planar-teleop.toml").read_text(encoding="utf-8")
+    text = re.sub(r"\[teleop\.tracker\]\n(?:[^\[\n][^\n]*\n)*", '[teleop.tracker]\nname = "nftsm"\n\n', text)
+    path = tmp_path / "planar-nftsm.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_the_plugin_builds_from_the_scenario_and_bad_keys_fail_in_one_line(tmp_path) -> None:
+    preset = _nftsm_preset(tmp_path)
+    sc = load_scenario(preset, overrides=["observer.name=disturbance", "teleop.tracker.c3=[2.0, 1.0]",
+                                          "teleop.tracker.ppc.kappa_inf_nm=0.3"])
+    assert isinstance(sc.teleop.tracker.params, NftsmConfig) and TRACKERS["nftsm"].config is NftsmConfig
+    assert sc.teleop.tracker.params.ppc.kappa_inf_nm == 0.3
+    with pytest.raises(ConfigError, match="observer's estimate") as err:
+        load_scenario(preset)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ConfigError, match="varpi_1..4 must satisfy"):
+        NftsmConfig(varpi_2=1.2)
+    with pytest.raises(ConfigError, match="needs 1 or 2 values"):
+        _nftsm(c1=(1.0, 1.0, 1.0))
+    with pytest.raises(ConfigError, match='needs fuzzy_model'):
+        NftsmConfig(model="fuzzy")
