@@ -102,6 +102,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
         extra = {"topology": "teleop", "modes": [{"transition": sw.transition.value, "epoch": sw.epoch, "cycle": sw.t,
                                                   "forced": sw.forced} for sw in core.follower.switches],
                  "recording_rows": core.saved.rows,
+                 "tracker": {"name": scenario.teleop.tracker.name, **core.tracker.figures()},
                  "slave_terminal_J": {**core.terminal_J, "peak_phase": core.terminal_peak_J}} if teleop else {}
         return {
             **ident,

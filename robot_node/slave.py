@@ -46,7 +46,7 @@ from common.config.teleop import TeleopSection
 from common.control.trajectory import Ramp, blended_offset
 from common.control.mode import MODE_CODE, MODES_BY_CODE, LinkAction, Mode, ModeFollower, SlaveSwitch, Transition
 from common.control.replay import Recording, Replay
-from common.control.tracker import TRACKERS, Demand, Tracker, TrackerContext
+from common.control.tracker import Demand, Tracker
 from common.errors import ConfigError
 from common.physics.pinocchio_model import PinocchioModel
 from common.runtime.records import SlaveRecord
@@ -139,8 +139,6 @@ class SlaveCore:
         model = PinocchioModel(scenario.model_path(), scenario.robot.site)
         n, ts = model.n, scenario.scenario.ts_s
         r = scenario.robot
-        limits = np.asarray(r.velocity_limits_rad_s, dtype=float) if r.velocity_limits_rad_s else np.full(n, np.inf)
-        context = TrackerContext(model, scenario.tracker_arm(), ts, limits)
         if len(r.safe_damping_nms) not in (1, n):
             raise ConfigError(f"robot.safe_damping_nms needs 1 or {n} values, got {len(r.safe_damping_nms)}")
         own = dict(tp.params)["wave"]
@@ -148,7 +146,7 @@ class SlaveCore:
         return cls(n_dof=n, ts_s=ts, b=own.wave_impedance(n),
                    port=WavePort(ts, enabled=tp.enabled and t.channel == "wave",
                                  delay_rate_bound=own.delay_rate_bound),
-                   tracker=TRACKERS[t.tracker.name].build(t.tracker.params, context), security=security,
+                   tracker=scenario.build_tracker(model), security=security,
                    session=session, config=SharedConfig.of(scenario, n).digest(), teleop=t,
                    coupling_k=t.per_joint("coupling_k", n), coupling_b=t.per_joint("coupling_b", n),
                    safe_damping=np.broadcast_to(np.asarray(r.safe_damping_nms, dtype=float), (n,)).copy(),

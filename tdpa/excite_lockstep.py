@@ -34,6 +34,36 @@ def push_at(cfg: ExcitationSection, amplitude: np.ndarray, t_s: float) -> np.nda
     return amplitude * math.sin(2.0 * math.pi * cfg.push_hz * (t_s - cfg.push_start_s))
 
 
+VARPI_RAD = 0.01  # [rad] the ball a step response is timed into, when the tracker has no ϖ of its own
+
+
+def _varpi(core: ExcitationCore) -> float:
+    """The ϖ of the core's tracker (an NFTSM's), else :data:`VARPI_RAD`."""
+    return float(getattr(getattr(core.tracker, "cfg", None), "varpi", VARPI_RAD))
+
+
+class StepSettling:
+    """The times [s] after a target step at ``at_s`` [s] at which the error's largest joint first comes within
+    ``varpi`` [rad] (``sliding_time_s``) and within ϖ/10 (``varpi_tenth_time_s``); None where it never does."""
+
+    def __init__(self, at_s: float, varpi: float) -> None:
+        self.at_s = at_s
+        self.varpi = varpi
+        self.reach: float | None = None
+        self.tenth: float | None = None
+
+    def sample(self, t_s: float, err: float) -> None:
+        if t_s < self.at_s:
+            return
+        if self.reach is None and err <= self.varpi:
+            self.reach = t_s - self.at_s
+        if self.reach is not None and self.tenth is None and err <= self.varpi / 10.0:
+            self.tenth = t_s - self.at_s
+
+    def figures(self) -> dict[str, Any]:
+        return {"varpi_rad": self.varpi, "sliding_time_s": self.reach, "varpi_tenth_time_s": self.tenth}
+
+
 def simulate_excitation(scenario: Scenario, *, out_dir: Path | None = None, record: bool = True,
                         log: LogOptions = LogOptions(),
                         on_step: Callable[[int, ExcitationCore, MujocoPlant], None] | None = None):
@@ -46,7 +76,8 @@ def simulate_excitation(scenario: Scenario, *, out_dir: Path | None = None, reco
     sc, cfg = scenario.scenario, scenario.excitation
     ts = sc.ts_s
     plant, observer = lockstep_arm(scenario)
-    core = ExcitationCore.from_scenario(scenario, plant.q)
+    q0 = plant.q.copy()
+    core = ExcitationCore.from_scenario(scenario, q0)
     amplitude = cfg.per_joint("push_nm", plant.n)
     steps = sc.steps
     recorder = run_recorder(plant.n, steps, out_dir, log, EXCITE_FIELDS) if record else None
@@ -55,6 +86,7 @@ def simulate_excitation(scenario: Scenario, *, out_dir: Path | None = None, reco
     obs2 = np.zeros(plant.n)  # Σ (τ̂ - τ_ext)² [N²·m²], τ_ext: the push and the contact torque of the step before
     tau_ext = np.zeros(plant.n)
     contact_steps = 0
+    settle = StepSettling(cfg.step_at_s, _varpi(core)) if cfg.trajectory == "step" else None
     diverged = ""
     wall0 = time.perf_counter()
     k = 0
@@ -68,7 +100,9 @@ def simulate_excitation(scenario: Scenario, *, out_dir: Path | None = None, reco
         if not (speed <= speed_limit and math.isfinite(float(q.dot(q)))):
             diverged = f"joint speed {speed:.3g} rad/s > {speed_limit:g}" if speed > speed_limit else "non-finite state"
             break
-        step = core.step(t_s=t, q=q, dq=dq)
+        step = core.step(t_s=t, q=q, dq=dq, tau_ext_hat=tau_hat, comp=observer.compensation())
+        if settle is not None:
+            settle.sample(t, np.abs(step.q_target - q).max())
         push = push_at(cfg, amplitude, t)
         plant.push(push)
         x = plant.tool if record else None
@@ -108,6 +142,14 @@ def simulate_excitation(scenario: Scenario, *, out_dir: Path | None = None, reco
         "robot": plant.limit_figures(),
         "excitation": asdict(cfg),
     }
+    if settle is not None:
+        summary.update(settle.figures())
+        bound = getattr(core.tracker, "sliding_time_bound_s", None)
+        if bound is not None:  # the bound of (67)-(68) at the start pose's largest inertia
+            from common.control.dynamics import RigidBodyDynamics
+
+            M = RigidBodyDynamics(scenario.model_path()).terms(q0, np.zeros(plant.n), np.zeros(plant.n))[0]
+            summary["sliding_time_bound_s"] = bound(float(np.linalg.eigvalsh(M).max()))
     result = SimResult(summary, arrays)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -10,6 +10,17 @@ def figure(s: dict[str, Any], key: str) -> Any:
     return s[key] if key in s else s["robot"].get(key)
 
 
+def _settling(s: dict[str, Any]) -> str:
+    """A step run's times into the ϖ-ball and ϖ/10, and the bound when the tracker has one; else nothing."""
+    if "sliding_time_s" not in s:
+        return ""
+    def t(v: float | None) -> str:
+        return "never" if v is None else f"{v:.3f} s"
+    bound = f" (bound {t(s['sliding_time_bound_s'])})" if "sliding_time_bound_s" in s else ""
+    return (f"step into {s['varpi_rad']:g} rad in {t(s['sliding_time_s'])}{bound}, into a tenth of it in "
+            f"{t(s['varpi_tenth_time_s'])}; ")
+
+
 def one_line(s: dict[str, Any]) -> str:
     """One line for one run."""
     state = "stable" if s["stable"] else f"UNSTABLE ({s['diverged']}) at {s['sim_time_s']:.3f} s"
@@ -19,7 +30,8 @@ def one_line(s: dict[str, Any]) -> str:
                     + ", ".join(f"{v:.3f}" for v in s["observer"]["rms_error_nm"]) + " N·m; ")
         return (f"{s['scenario']} [excitation] seed {s['seed']}: {state}; tracking rms {rms} rad; contact in "
                 f"{s['contact_steps']} steps, torque limit in {s['robot']['torque_saturated_steps']}; {observer}"
-                f"{s['sim_time_s']:.1f} s simulated in {s['wall_s']:.2f} s ({s['realtime_factor']:.0f}x real time)")
+                f"{_settling(s)}{s['sim_time_s']:.1f} s simulated in {s['wall_s']:.2f} s "
+                f"({s['realtime_factor']:.0f}x real time)")
     passive = "passivity ok" if s["passivity_ok"] else "passivity VIOLATED"
     if s.get("topology") == "teleop":
         return f"{s['scenario']} [{s['variant']}] seed {s['seed']}: {state}, {passive}; " + teleop_line(s)

@@ -5,13 +5,11 @@ push held against a wall through the observer."""
 from __future__ import annotations
 
 import math
-import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from common.config.load import load_scenario, presets_dir
+from common.config.load import load_scenario
 from common.control.nftsm import Nftsm, NftsmConfig, gamma2
 from common.control.ppc import Funnel, PpcConfig
 from common.control.tracker import TRACKERS, Demand
@@ -127,23 +125,21 @@ def test_the_funnel_narrows_resets_around_the_error_and_counts_the_steps_it_clam
     assert f.violations == 1
 
 
-def _nftsm_preset(tmp_path) -> Path:
-    """planar-teleop with the NFTSM tracker (its own keys only) in place of computed torque."""
-    text = (presets_dir() / "planar-teleop.toml").read_text(encoding="utf-8")
-    text = re.sub(r"\[teleop\.tracker\]\n(?:[^\[\n][^\n]*\n)*", '[teleop.tracker]\nname = "nftsm"\n\n', text)
-    path = tmp_path / "planar-nftsm.toml"
-    path.write_text(text, encoding="utf-8")
-    return path
-
-
-def test_the_plugin_builds_from_the_scenario_and_bad_keys_fail_in_one_line(tmp_path) -> None:
-    preset = _nftsm_preset(tmp_path)
-    sc = load_scenario(preset, overrides=["observer.name=disturbance", "teleop.tracker.c3=[2.0, 1.0]",
-                                          "teleop.tracker.ppc.kappa_inf_nm=0.3"])
+def test_the_plugin_builds_from_the_scenario_and_bad_keys_fail_in_one_line() -> None:
+    """planar-teleop keeps computed torque's keys in their own table: the name alone switches the tracker."""
+    nftsm = ["teleop.tracker.name=nftsm", "observer.name=disturbance"]
+    sc = load_scenario("planar-teleop", overrides=[*nftsm, "teleop.tracker.nftsm.c3=[2.0, 1.0]",
+                                                   "teleop.tracker.nftsm.ppc.kappa_inf_nm=0.3"])
     assert isinstance(sc.teleop.tracker.params, NftsmConfig) and TRACKERS["nftsm"].config is NftsmConfig
-    assert sc.teleop.tracker.params.ppc.kappa_inf_nm == 0.3
+    assert sc.teleop.tracker.params.ppc.kappa_inf_nm == 0.3 and sc.teleop.tracker.params.c3 == (2.0, 1.0)
+    flat = load_scenario("planar-teleop", overrides=[*nftsm, "teleop.tracker.adaptive=true"])
+    assert flat.teleop.tracker.params.adaptive  # the picked tracker's keys may also sit flat
+    with pytest.raises(ConfigError, match="set it in one place"):
+        load_scenario("planar-teleop", overrides=[*nftsm, "teleop.tracker.c3=[3.0]"])  # the preset has nftsm.c3
+    with pytest.raises(ConfigError, match="unknown key 'teleop.tracker.nftsm.c9'"):
+        load_scenario("planar-teleop", overrides=["teleop.tracker.nftsm.c9=1.0"])  # checked, though not picked
     with pytest.raises(ConfigError, match="observer's estimate") as err:
-        load_scenario(preset)
+        load_scenario("planar-teleop", overrides=["teleop.tracker.name=nftsm"])
     assert "\n" not in str(err.value)
     with pytest.raises(ConfigError, match="varpi_1..4 must satisfy"):
         NftsmConfig(varpi_2=1.2)
@@ -151,3 +147,28 @@ def test_the_plugin_builds_from_the_scenario_and_bad_keys_fail_in_one_line(tmp_p
         _nftsm(c1=(1.0, 1.0, 1.0))
     with pytest.raises(ConfigError, match='needs fuzzy_model'):
         NftsmConfig(model="fuzzy")
+
+
+def test_a_step_run_of_the_tracker_reports_its_sliding_time_beside_the_bound() -> None:
+    """The planar arm in MuJoCo with planar-excite's tracker, NFTSM (its friction-free rigid-body model is the
+    feedforward): the summary's measured time into the ϖ-ball is within the bound computed from the preset's
+    gains, and computed torque, which has no bound, is timed the same."""
+    from tdpa.lockstep import simulate
+
+    step = ["excitation.trajectory=step", "excitation.control=tracker", "scenario.duration_s=1.5"]
+    s = simulate(load_scenario("planar-excite", overrides=step), record=False).summary
+    assert s["stable"] and s["varpi_rad"] == 0.01
+    assert s["sliding_time_s"] is not None and s["sliding_time_s"] <= s["sliding_time_bound_s"], s
+    assert s["varpi_tenth_time_s"] > s["sliding_time_s"]
+    ct = simulate(load_scenario("planar-excite", overrides=[*step, "teleop.tracker.name=computed_torque"]),
+                  record=False).summary
+    assert ct["sliding_time_s"] is not None and "sliding_time_bound_s" not in ct
+
+
+@pytest.mark.parametrize("arm", ["planar", "fr3"])
+def test_the_step_run_presets_carry_the_tele_operation_presets_gains(arm: str) -> None:
+    """planar-excite and fr3-excite time the tracker of planar-teleop and fr3-teleop: the same keys."""
+    nftsm = ["teleop.tracker.name=nftsm", "observer.name=disturbance"]
+    teleop = load_scenario(f"{arm}-teleop", overrides=nftsm).teleop.tracker.params
+    excite = load_scenario(f"{arm}-excite", overrides=["excitation.control=tracker"]).teleop.tracker.params
+    assert excite == teleop

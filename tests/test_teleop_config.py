@@ -99,7 +99,8 @@ def test_an_unknown_tracker_key_fails_naming_the_valid_keys() -> None:
 
 
 def test_the_tracker_keys_reach_the_tracker() -> None:
-    sc = load_scenario("planar-teleop", overrides=["teleop.tracker.kp=[100.0, 225.0]", "teleop.tracker.kd=[20.0]"])
+    sc = load_scenario("planar-teleop", overrides=["teleop.tracker.computed_torque.kp=[100.0, 225.0]",
+                                                   "teleop.tracker.computed_torque.kd=[20.0]"])
     assert sc.teleop.tracker.params == ComputedTorqueConfig(kp=(100.0, 225.0), kd=(20.0,))
     model = PinocchioModel(sc.model_path(), sc.robot.site)
     tracker = TRACKERS["computed_torque"].build(sc.teleop.tracker.params, TrackerContext(model, None, sc.scenario.ts_s,

@@ -109,6 +109,25 @@ def build_plugin(data: Mapping[str, Any], prefix: str, plugins: Mapping[str, Any
     return name, build(plugins[name].config, {k: v for k, v in data.items() if k != "name"}, prefix=prefix)
 
 
+def build_plugin_tables(data: Mapping[str, Any], prefix: str, plugins: Mapping[str, Any], default: str,
+                        what: str) -> tuple[str, Any]:
+    """As :func:`build_plugin`, but each plugin may also keep its keys in a table of its own name inside this one
+    (``[teleop.tracker.nftsm]``), whichever plugin ``name`` picks: a file then holds every plugin's settings,
+    and ``--set ….name=…`` switches between them. The picked plugin's keys may sit in either place, not in
+    both; the other plugins' tables are built too, so that a typo in one fails the same."""
+    tables = {k: v for k, v in data.items() if k in plugins and isinstance(v, Mapping)}
+    for other, table in tables.items():
+        build(plugins[other].config, table, prefix=f"{prefix}{other}.")
+    flat = {k: v for k, v in data.items() if k not in tables}
+    name, _ = build_plugin(flat, prefix, plugins, default, what)  # checks the name and the flat keys
+    own = tables.get(name, {})
+    both = sorted(set(own) & (set(flat) - {"name"}))
+    if both:
+        raise ConfigError(f"{prefix}{both[0]} and {prefix}{name}.{both[0]}: set it in one place")
+    merged = {**{k: v for k, v in flat.items() if k != "name"}, **own}
+    return name, build(plugins[name].config, merged, prefix=prefix)
+
+
 def settle_plugin(section: Any, plugins: Mapping[str, Any], what: str) -> None:
     """The checks of a frozen section whose ``name`` picks one of ``plugins`` and whose ``params`` are that
     plugin's config (``what``: the plugins' kind): the name is one of them, and None params become its defaults."""

@@ -13,8 +13,9 @@ import numpy as np
 from common.config.fields import choice, doc, one_of, per_joint, positive
 from common.errors import ConfigError
 
-TRAJECTORIES: tuple[str, ...] = ("fourier", "hold")
+TRAJECTORIES: tuple[str, ...] = ("fourier", "hold", "step")
 PUSHES: tuple[str, ...] = ("none", "step", "sine")
+CONTROLS: tuple[str, ...] = ("pd", "tracker")
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,14 @@ class ExcitationSection:
         "—", "true, false", "An identification run: the robot node alone (`tdpa sim` only), no cloud, no network."))
     trajectory: str = field(default="fourier", metadata=doc(
         "—", one_of(TRAJECTORIES), '"fourier": a Fourier series per joint about the start, its coefficients '
-        'drawn from scenario.seed; "hold": the start, at rest.'))
+        'drawn from scenario.seed; "hold": the start, at rest; "step": the start, then the start plus step_rad '
+        "from step_at_s on (a tracker's sliding time)."))
+    step_rad: tuple[float, ...] = field(default=(0.05,), metadata=doc(
+        "rad", 'finite; 1 value or one per joint', 'The target\'s step (trajectory = "step").'))
+    step_at_s: float = field(default=0.5, metadata=doc("s", ">= 0, finite", "When the target steps."))
+    control: str = field(default="pd", metadata=doc(
+        "—", one_of(CONTROLS), '"pd": the joint PD of kp and kd; "tracker": the slave\'s tracker of [teleop.tracker] '
+        "(positions only: no torque is asked of it), with the observer's estimate."))
     harmonics: int = field(default=5, metadata=doc("—", ">= 1", "Harmonics of the Fourier series."))
     period_s: float = field(default=10.0, metadata=doc(
         "s", "> 0, finite", "The series' base period: one period holds every frequency it excites."))
@@ -50,6 +58,8 @@ class ExcitationSection:
     def __post_init__(self) -> None:
         choice(self.trajectory, TRAJECTORIES, "trajectory")
         choice(self.push, PUSHES, "push")
+        choice(self.control, CONTROLS, "control")
+        positive(self.step_at_s, "step_at_s", allow_zero=True)
         if self.harmonics < 1:
             raise ConfigError(f"harmonics = {self.harmonics} must be >= 1")
         for key in ("period_s", "fade_s", "push_hz"):
@@ -61,8 +71,10 @@ class ExcitationSection:
                 raise ConfigError(f"{key} needs 1 value or one per joint")
             for v in values:
                 positive(v, key, allow_zero=zero)
-        if not self.push_nm or not np.all(np.isfinite(self.push_nm)):
-            raise ConfigError(f"push_nm = {list(self.push_nm)} needs 1 finite value or one per joint")
+        for key in ("push_nm", "step_rad"):
+            values = getattr(self, key)
+            if not values or not np.all(np.isfinite(values)):
+                raise ConfigError(f"{key} = {list(values)} needs 1 finite value or one per joint")
 
     def per_joint(self, key: str, n: int) -> np.ndarray:
         """The values of ``key`` (1 or n of them) as shape (n,)."""

@@ -205,6 +205,16 @@ class Scenario:
         key = f"{'teleop.master_observer' if master else 'observer'}.fuzzy_model"
         return Arm(mjcf, self._resolve(name, key) if name else None)
 
+    def build_tracker(self, model: Any) -> Any:
+        """The slave's tracker of [teleop.tracker] (common.control.tracker.Tracker) for the robot's dynamic model
+        (common.physics.pinocchio_model.PinocchioModel), its arm, period and joint speed limits."""
+        from common.control.tracker import TRACKERS, TrackerContext
+
+        r, n = self.robot, model.n
+        limits = np.asarray(r.velocity_limits_rad_s, dtype=float) if r.velocity_limits_rad_s else np.full(n, np.inf)
+        context = TrackerContext(model, self.tracker_arm(), self.scenario.ts_s, limits)
+        return TRACKERS[self.teleop.tracker.name].build(self.teleop.tracker.params, context)
+
     def tracker_arm(self) -> Arm:
         """The arm the slave's tracker runs on: the robot's MJCF and the tracker's fuzzy model file, if it names one."""
         name = getattr(self.teleop.tracker.params, "fuzzy_model", "")
@@ -215,7 +225,10 @@ class Scenario:
         at all), or the tracker tracks torques the scenario has no observer to estimate."""
         arms = [self.observer_arm()]
         if self.teleop.enabled:
-            arms += [self.observer_arm(master=True), self.tracker_arm()]
+            arms.append(self.observer_arm(master=True))
+        if self.teleop.enabled or self.excitation.control == "tracker":
+            arms.append(self.tracker_arm())
+        if self.teleop.enabled:
             ppc = getattr(self.teleop.tracker.params, "ppc", None)
             if ppc is not None and ppc.enabled and self.observer.name == "none":
                 raise ConfigError(f'teleop.tracker "{self.teleop.tracker.name}" tracks torques with the observer\'s '

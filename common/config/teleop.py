@@ -10,7 +10,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from common.config.build import build_plugin, plugin_tables, settle_plugin
+from common.config.build import build_plugin_tables, settle_plugin
 from common.config.fields import choice, doc, one_of, per_joint, positive
 from common.config.human import HumanConfig
 from common.config.observer import ObserverSection
@@ -40,8 +40,10 @@ class ModeSwitchSection:
 
 @dataclass(frozen=True)
 class TrackerSection:
-    """The slave's local tracker: ``name`` picks a plugin (common/control/tracker.py), the other keys of
-    [teleop.tracker] are its own."""
+    """The slave's local tracker: ``name`` picks a plugin (common/control/tracker.py). Each tracker's keys sit in a
+    table of its name, [teleop.tracker.computed_torque] or [teleop.tracker.nftsm], so that one file holds them
+    all and `--set teleop.tracker.name=…` switches; the picked tracker's keys may also sit in [teleop.tracker]
+    itself."""
 
     name: str = field(default="computed_torque", metadata=doc(
         "—", "a registered tracker (the tables below)", "The slave's joint-space tracker, by name."))
@@ -52,12 +54,12 @@ class TrackerSection:
 
     @classmethod
     def from_table(cls, data: Mapping[str, Any], prefix: str) -> "TrackerSection":
-        return cls(*build_plugin(data, prefix, TRACKERS, cls.name, "tracker"))
+        return cls(*build_plugin_tables(data, prefix, TRACKERS, cls.name, "tracker"))
 
     @classmethod
     def plugin_tables(cls) -> list[tuple[str, str, type]]:
-        """For docs/CONFIG.md: a table per registered tracker."""
-        return plugin_tables(TRACKERS)
+        """For docs/CONFIG.md: a table per registered tracker, under its name."""
+        return [(name, "", plugin.config) for name, plugin in sorted(TRACKERS.items())]
 
 
 @dataclass(frozen=True)

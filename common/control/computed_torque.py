@@ -51,5 +51,8 @@ class ComputedTorque:
     def reset(self) -> None:
         """Stateless: nothing to reset."""
 
+    def figures(self) -> dict:
+        return {}
+
 
 register(TrackerPlugin("computed_torque", ComputedTorqueConfig, ComputedTorque))

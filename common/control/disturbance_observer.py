@@ -29,25 +29,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.config.fields import choice, doc, one_of, positive
-from common.control.dynamics import Arm, Dynamics, FuzzyDynamics, RigidBodyDynamics
+from common.config.fields import doc, positive
+from common.control.dynamics import Arm, Dynamics, ModelKeys
 from common.control.observer import ObserverPlugin, register
-from common.errors import ConfigError
-from common.physics.fuzzy_model import FuzzyModel
-
-MODELS: tuple[str, ...] = ("rbd", "fuzzy")
 
 
 @dataclass(frozen=True)
-class DisturbanceObserverConfig:
+class DisturbanceObserverConfig(ModelKeys):
     """The torque observer on the rigid-body or the fuzzy model (common/control/disturbance_observer.py)."""
 
-    model: str = field(default="rbd", metadata=doc(
-        "—", one_of(MODELS), '"rbd": Pinocchio on the MJCF (its armature, damping and dry friction); "fuzzy": '
-        "the identified fuzzy model in fuzzy_model."))
-    fuzzy_model: str = field(default="", metadata=doc(
-        "—", 'a MODEL.npz of `tdpa identify`; required for model = "fuzzy"', "The fuzzy model (relative to the "
-        "config's folder, else the working directory); one of another arm is refused when the scenario loads."))
     time_constant_s: float = field(default=0.02, metadata=doc(
         "s", "> 0, finite", "The estimate's time constant M/ℴ at the start pose."))
     comp_limit_nm: float = field(default=5.0, metadata=doc(
@@ -55,11 +45,9 @@ class DisturbanceObserverConfig:
         "position error would otherwise wind it up to the torque limit)."))
 
     def __post_init__(self) -> None:
-        choice(self.model, MODELS, "model")
+        super().__post_init__()
         positive(self.time_constant_s, "time_constant_s")
         positive(self.comp_limit_nm, "comp_limit_nm", allow_zero=True)
-        if self.model == "fuzzy" and not self.fuzzy_model:
-            raise ConfigError('model = "fuzzy" needs fuzzy_model: a MODEL.npz of tdpa identify')
 
 
 class DisturbanceObserver:
@@ -108,13 +96,7 @@ class DisturbanceObserver:
 
     @classmethod
     def from_config(cls, cfg: DisturbanceObserverConfig, arm: Arm, ts_s: float) -> "DisturbanceObserver":
-        if cfg.model == "fuzzy":
-            if arm.fuzzy is None:
-                raise ConfigError('observer model = "fuzzy" needs its fuzzy_model')
-            dynamics: Dynamics = FuzzyDynamics(FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest()))
-        else:
-            dynamics = RigidBodyDynamics(arm.mjcf)
-        return cls(dynamics, arm.n, ts_s, cfg.time_constant_s, cfg.comp_limit_nm)
+        return cls(cfg.dynamics(arm), arm.n, ts_s, cfg.time_constant_s, cfg.comp_limit_nm)
 
 
 register(ObserverPlugin("disturbance", DisturbanceObserverConfig, DisturbanceObserver.from_config))

@@ -8,17 +8,46 @@ MuJoCo and Pinocchio are imported where they are used: the configuration imports
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
+from common.config.fields import choice, doc, one_of
 from common.errors import ConfigError
 from common.physics.fuzzy_model import FuzzyModel, coulomb
 
 FRICTION_EPS_RAD_S = 1e-2  # [rad/s] the rigid-body model's Coulomb term: frictionloss · tanh(q̇ / eps)
+MODELS: tuple[str, ...] = ("rbd", "fuzzy")
+
+
+@dataclass(frozen=True)
+class ModelKeys:
+    """The keys of a plugin that runs on a model of the arm (an observer, a tracker): which one, and the fuzzy
+    model's file. A plugin's config inherits them first; its own __post_init__ calls this one's."""
+
+    model: str = field(default="rbd", metadata=doc(
+        "—", one_of(MODELS), '"rbd": Pinocchio on the MJCF (its armature, damping and dry friction); "fuzzy": '
+        "the identified fuzzy model in fuzzy_model."))
+    fuzzy_model: str = field(default="", metadata=doc(
+        "—", 'a MODEL.npz of `tdpa identify`; required for model = "fuzzy"', "The fuzzy model (relative to the "
+        "config's folder, else the working directory); one of another arm is refused when the scenario loads."))
+
+    def __post_init__(self) -> None:
+        choice(self.model, MODELS, "model")
+        if self.model == "fuzzy" and not self.fuzzy_model:
+            raise ConfigError('model = "fuzzy" needs fuzzy_model: a MODEL.npz of tdpa identify')
+
+    def dynamics(self, arm: "Arm") -> "Dynamics":
+        """The dynamics these keys pick, on ``arm`` (its MJCF, and its fuzzy model file as the scenario resolved
+        it)."""
+        if self.model == "fuzzy":
+            if arm.fuzzy is None:
+                raise ConfigError('model = "fuzzy" needs its fuzzy_model')
+            return FuzzyDynamics(FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest()))
+        return RigidBodyDynamics(arm.mjcf)
 
 
 @dataclass(frozen=True)

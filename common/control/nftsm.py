@@ -12,7 +12,10 @@ Per joint, with the target x* (the proxy in tele-operation, the replay in autono
 ``sig(x)^a = sign(x) |x|^a``. The model feedforward ``M q̈_r + C q̇_r + D q + E`` is the rigid-body model's or
 the crisp fuzzy model's (common/control/dynamics.py: ``Dynamics.feedforward``); ``sat(τ̂_ext)`` is the
 observer's estimate with its cap (its ``comp_limit_nm``); ϵ is the torque-tracking term of the funnel
-(common/control/ppc.py) on ``ℇ = push_goal - push_hat``; ``(c₁, c₂, c₃, c₄)`` are the tele-operation gains
+(common/control/ppc.py) on ``ℇ = push_goal - push_hat``, while the arm touches its environment (its estimated
+push above ``ppc.contact_nm``): in free motion the coupling's pull on the arm is what accelerates it, not a
+push to render, and a funnel on it is violated by every fast move of the operator's (measured on the FR3: 235
+violations in 12 s); ``(c₁, c₂, c₃, c₄)`` are the tele-operation gains
 and ``(c₅, c₆, c₇, c₈)`` the autonomous ones. The optional adaptive term is (58) with ``Y = I``, which the paper
 leaves unspecified: ``θ̂' = -Λ s - σ θ̂``, a σ-modification towards θ* = 0 at its own rate σ (the paper's Λ
 multiplies both terms).
@@ -40,27 +43,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from common.config.fields import choice, doc, one_of, positive
-from common.control.dynamics import Arm, Dynamics, FuzzyDynamics, RigidBodyDynamics
+from common.config.fields import doc, positive
+from common.control.dynamics import Dynamics, ModelKeys
 from common.control.ppc import Funnel, PpcConfig
 from common.control.tracker import Demand, TrackerContext, TrackerPlugin, register
 from common.errors import ConfigError
-from common.physics.fuzzy_model import FuzzyModel
 
-MODELS: tuple[str, ...] = ("rbd", "fuzzy")
 _GAINS = ("alpha1", "alpha2", "c1", "c2", "c3", "c4", "c5", "c6", "c7", "c8")
 
 
 @dataclass(frozen=True)
-class NftsmConfig:
-    """The NFTSM tracker's keys (common/control/nftsm.py); each gain is 1 value or one per joint."""
+class NftsmConfig(ModelKeys):
+    """The NFTSM tracker's keys (common/control/nftsm.py); each gain is 1 value or one per joint. ``model``
+    picks the feedforward's model."""
 
-    model: str = field(default="rbd", metadata=doc(
-        "—", one_of(MODELS), 'The feedforward: "rbd", the rigid-body model of the MJCF (its armature, damping '
-        'and friction); "fuzzy", the crisp fuzzy model of fuzzy_model.'))
-    fuzzy_model: str = field(default="", metadata=doc(
-        "—", 'a MODEL.npz of `tdpa identify`; required for model = "fuzzy"', "The fuzzy model (relative to the "
-        "config's folder, else the working directory); one of another arm is refused when the scenario loads."))
     k: float = field(default=1.0, metadata=doc(
         "—", "> 0, finite", "The sliding variable's scale, s = k (q̇ - q̇_r)."))
     alpha1: tuple[float, ...] = field(default=(10.0,), metadata=doc(
@@ -106,9 +102,7 @@ class NftsmConfig:
         "—", "a table", "Prescribed-performance torque tracking ([teleop.tracker.ppc], below)."))
 
     def __post_init__(self) -> None:
-        choice(self.model, MODELS, "model")
-        if self.model == "fuzzy" and not self.fuzzy_model:
-            raise ConfigError('model = "fuzzy" needs fuzzy_model: a MODEL.npz of tdpa identify')
+        super().__post_init__()
         for key in ("k", "varpi"):
             positive(getattr(self, key), key)
         for key in _GAINS:
@@ -192,18 +186,22 @@ class Nftsm:
         tau = tau - c1 * sig(s, cfg.delta1) - c2 * sig(s, cfg.delta2) - c3 * s
         if cfg.compensate:
             tau = tau - d.comp
-        if cfg.ppc.enabled and np.isfinite(d.push_goal).all() and np.isfinite(d.push_hat).all():
+        touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)  # NaN (no observer): False
+        if cfg.ppc.enabled and touching and np.isfinite(d.push_goal).all():
             err = d.push_goal - d.push_hat
-            touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)
-            if d.autonomous != self._autonomous or (touching and not self._touching):
-                self.funnel.reset(err)  # at each switch and at contact onset
-            self._touching = touching
+            if not self._touching or d.autonomous != self._autonomous:
+                self.funnel.reset(err)  # at contact onset and at each switch in contact
             tau = tau + c4 * self.funnel.step(err)
+        self._touching = touching
         self._autonomous = d.autonomous
         if cfg.adaptive:
             tau = tau - cfg.adapt_damping * s + self.theta
             self.theta = self.theta - self.ts * (cfg.adapt_rate * s + cfg.adapt_leak * self.theta)
         return tau
+
+    def figures(self) -> dict:
+        """The funnel's resets and violations (steps it clamped) over the run."""
+        return {"funnel_resets": self.funnel.resets, "funnel_violations": self.funnel.violations}
 
     def sliding_time_bound_s(self, m_max: float) -> float:
         """The bound [s] on the time from any state to the ϖ-ball, with an exact model and no disturbance, for an
@@ -229,14 +227,7 @@ class Nftsm:
 
     @classmethod
     def from_config(cls, cfg: NftsmConfig, context: TrackerContext) -> "Nftsm":
-        arm: Arm = context.arm
-        if cfg.model == "fuzzy":
-            if arm.fuzzy is None:
-                raise ConfigError('teleop.tracker model = "fuzzy" needs its fuzzy_model')
-            dynamics: Dynamics = FuzzyDynamics(FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest()))
-        else:
-            dynamics = RigidBodyDynamics(arm.mjcf)
-        return cls(cfg, dynamics, context.model.n, context.ts_s, context.velocity_limits)
+        return cls(cfg, cfg.dynamics(context.arm), context.model.n, context.ts_s, context.velocity_limits)
 
 
 register(TrackerPlugin("nftsm", NftsmConfig, Nftsm.from_config))

@@ -12,9 +12,9 @@ silent or ill-posed:
   torque [N·m] whatever the units, and its gain on small errors still grows as the funnel narrows;
 * in discrete time ℇ can leave the funnel within a step (contact onset, a sharp delay), where the tangent
   would flip sign; ``|ξ / p|`` is clamped to ``clamp`` and each step it acts on is counted as a violation;
-* the funnel is reset (t = 0, ``ϰ0`` at least ``|ℇ| / (p · reset_margin)``) at each mode switch and at contact
-  onset, which the caller signals: a funnel that had narrowed in free motion would otherwise be violated by
-  the first contact. The paper's asymmetric bound ``h`` of (47) cannot be expressed with its symmetric (50),
+* the funnel acts in contact only, and is reset (t = 0, ``ϰ0`` at least ``|ℇ| / (p · reset_margin)``) at
+  contact onset and at each mode switch in contact, which the caller signals (common/control/nftsm.py): a
+  funnel that had narrowed in free motion would otherwise be violated by the first contact. The paper's asymmetric bound ``h`` of (47) cannot be expressed with its symmetric (50),
   so we leave it out.
 """
 
@@ -50,8 +50,8 @@ class PpcConfig:
     reset_margin: float = field(default=0.5, metadata=doc(
         "—", "in (0, 1)", "At a reset ϰ0 is at least |ℇ| / (p · reset_margin): the error starts inside."))
     contact_nm: float = field(default=0.5, metadata=doc(
-        "N·m", "> 0, finite", "Contact onset: the estimated push's largest joint rises above this (it resets "
-        "the funnel)."))
+        "N·m", "> 0, finite", "Contact: the estimated push's largest joint above this. The funnel acts only then, "
+        "and is reset at its onset."))
 
     def __post_init__(self) -> None:
         for key in ("kappa0_nm", "kappa_inf_nm", "rate_1_s", "p", "contact_nm"):

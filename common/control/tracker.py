@@ -52,6 +52,9 @@ class Tracker(Protocol):
     def reset(self) -> None:
         """As constructed: a new session starts."""
 
+    def figures(self) -> dict:
+        """What a run's summary says of the tracker (JSON-able; empty when nothing)."""
+
 
 class TrackerContext(NamedTuple):
     """What a tracker is built for: ``model``, the robot's dynamic model (common.physics.pinocchio_model.
