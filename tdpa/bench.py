@@ -100,6 +100,64 @@ def lockstep_bench(*, repeat: int, out: Path) -> str:
     return _report(out / "bench.json", results, lines)
 
 
+CONTROL_PRESETS = ("planar-teleop", "fr3-teleop")
+
+
+def _per_call_us(fn, calls: int) -> float:
+    """The mean wall time of ``fn(i)`` over ``calls`` calls [µs]."""
+    t0 = time.perf_counter()
+    for i in range(calls):
+        fn(i)
+    return (time.perf_counter() - t0) / calls * 1e6
+
+
+def control_bench(*, repeat: int, out: Path, calls: int = 2000) -> str:
+    """The per-cycle cost of the slave's trackers (computed torque, the NFTSM on the rigid-body model), of its
+    torque observer and of the master's, on each arm of CONTROL_PRESETS, at states along a slow motion about
+    the start pose: the median of ``repeat`` timings of ``calls`` calls [µs], and in reference units (one
+    unit of :func:`reference_unit_s`, timed beside them) and as a share of the 1 ms period."""
+    from common.control.tracker import Demand
+    from common.physics.mujoco_plant import MujocoPlant
+    from common.physics.pinocchio_model import PinocchioModel
+
+    results: dict[str, Any] = {"repeat": repeat, "calls": calls, "arms": {}}
+    lines = []
+    for name in CONTROL_PRESETS:
+        sc = load_scenario(name, overrides=["teleop.tracker.name=nftsm", "observer.name=disturbance",
+                                            "teleop.master_observer.name=disturbance", "teleop.replay_torque=none"])
+        plant = MujocoPlant.from_scenario(sc)
+        n, ts = plant.n, sc.scenario.ts_s
+        t = np.arange(calls) * ts
+        wave = np.sin(2 * np.pi * 0.5 * t)[:, None] * np.linspace(0.1, 0.2, n)
+        q, dq = plant.q + wave, np.gradient(wave, ts, axis=0)
+        tau = np.ones(n)
+        model = PinocchioModel(sc.model_path(), sc.robot.site)
+        trackers = {tracker: load_scenario(name, overrides=[f"teleop.tracker.name={tracker}", "observer.name=disturbance",
+                                                            "teleop.replay_torque=none"]).build_tracker(model)
+                    for tracker in ("computed_torque", "nftsm")}
+        push = np.full(n, 0.6)  # in contact: the NFTSM's torque tracking runs too
+        demands = [Demand(q[i] + 0.01, dq[i], np.zeros(n), False, push + 0.1, push, -push) for i in range(calls)]
+        slave_obs = sc.observer.build(sc.observer_arm(), ts)
+        master_obs = sc.teleop.master_observer.build(sc.observer_arm(master=True), ts)
+        cases = {f"tracker {k}": (lambda i, tr=tr: tr.compute(q[i], dq[i], demands[i])) for k, tr in trackers.items()}
+        cases["slave observer (rbd)"] = lambda i: slave_obs.estimate(q[i], dq[i], tau)
+        cases["master observer (rbd)"] = lambda i: master_obs.estimate(q[i], dq[i], tau)
+        arm: dict[str, Any] = {}
+        for case, fn in cases.items():
+            us, units = [], []
+            for _ in range(repeat):
+                ref = reference_unit_s()
+                us.append(_per_call_us(fn, calls))
+                units.append(us[-1] * 1e-6 / ((ref + reference_unit_s()) / 2))
+            arm[case] = {"us_median": statistics.median(us), "ref_units_median": statistics.median(units),
+                         "period_share": statistics.median(us) * 1e-6 / ts}
+            lines.append(f"{name:14s} {case:26s} {arm[case]['us_median']:6.1f} us a cycle "
+                         f"({arm[case]['ref_units_median']:.1f} reference units, {100 * arm[case]['period_share']:.1f} % "
+                         "of the period)")
+        results["arms"][name] = arm
+    return _report(out / "control.json", results, lines)
+
+
 FLOOR_MAX_S = 30.0  # each floor bracket's lone loop runs min(duration, this) [s]
 SPIN_S = 5.0  # each floor bracket's pure spin [s]
 GAP_NS = 20_000  # a gap above this in a pure spin counts as stolen [ns]

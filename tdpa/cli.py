@@ -373,14 +373,16 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
 Examples:
   tdpa bench                 # lockstep speed of planar-fig5 and fr3-circle, plus a profile
   tdpa bench lockstep --repeat 9
+  tdpa bench control         # per-cycle cost of the slave's trackers and observer, and the master's observer
   tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim, beside the machine's floor
   tdpa bench netem           # the shim's delay and loss accuracy against a loopback baseline
   tdpa bench fuzz --packets 200000 --duration 30   # a live run under attack against a clean one
   tdpa bench auth            # per-packet cost of --insecure, the default MAC and --encrypt
   tdpa bench soak --duration 3600   # an hour's real run: memory flat, every cycle on disk""")
-@click.argument("what", type=click.Choice(["lockstep", "realtime", "netem", "fuzz", "auth", "soak"]),
+@click.argument("what", type=click.Choice(["lockstep", "control", "realtime", "netem", "fuzz", "auth", "soak"]),
                 default="lockstep")
-@click.option("--repeat", type=click.IntRange(1), default=5, show_default=True, help="lockstep: runs per scenario.")
+@click.option("--repeat", type=click.IntRange(1), default=5, show_default=True,
+              help="lockstep: runs per scenario; control: timings per case.")
 @click.option("--duration", type=click.FloatRange(min=5), default=None,
               help="realtime: seconds per run (default 60); fuzz: seconds per run (default 30); "
                    "soak: the run's length (default 3600).")
@@ -393,6 +395,8 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
 
     lockstep: real-time factor (median and best of REPEAT) with and without the run log, against a
     reference workload timed in the same run, and a profile of one FR3 run by component.
+    control: the per-cycle cost of the slave's trackers (computed torque, NFTSM), its torque observer and the
+    master's, on the planar and FR3 pairs, in microseconds, reference units and shares of the period.
     realtime: the loop timing, success rate and tracking of real runs against lockstep at the same link,
     and the loop figures as multiples of the machine's floor (a lone loop with no work, a pure spin)
     measured before, between and after the runs.
@@ -403,10 +407,12 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
     soak: one long real run through the shim with every process's resident memory sampled every 10 s:
     memory flat after the first minute, every cycle's row on disk, percentiles over every cycle.
     """
-    from tdpa.bench import auth_bench, fuzz_bench, lockstep_bench, netem_bench, realtime_bench
+    from tdpa.bench import auth_bench, control_bench, fuzz_bench, lockstep_bench, netem_bench, realtime_bench
 
     if what == "lockstep":
         click.echo(lockstep_bench(repeat=repeat, out=out))
+    elif what == "control":
+        click.echo(control_bench(repeat=repeat, out=out))
     elif what == "realtime":
         click.echo(realtime_bench(duration=duration or 60.0, out=out, rt_priority=_RT_PRIORITY["robot"]))
     elif what == "netem":

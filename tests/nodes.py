@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from common.errors import ConfigError
 from common.runtime import runlog
 
 FR3 = ["--set", "scenario.evaluation_start_s=1.0"]
@@ -46,10 +47,14 @@ def wait_running(folder: Path, timeout_s: float = 60.0) -> int:
 def wait_rows(folder: Path, rows: int, timeout_s: float = 60.0) -> int:
     """Wait until a running node's streamed log holds at least ``rows`` rows; return how many it holds."""
     deadline = time.monotonic() + timeout_s
+    unreadable = ""
     while time.monotonic() < deadline:
         if (folder / runlog.LOG_DIR / "t.npy").is_file():
-            have = runlog.rows_of(folder)
+            try:
+                have = runlog.rows_of(folder)
+            except ConfigError as exc:  # the node is creating its columns: one has no header yet
+                have, unreadable = 0, f" (last: {exc})"
             if have >= rows:
                 return have
         time.sleep(0.05)
-    raise TimeoutError(f"{folder}: the log never reached {rows} rows")
+    raise TimeoutError(f"{folder}: the log never reached {rows} rows{unreadable}")

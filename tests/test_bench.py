@@ -1,10 +1,12 @@
-"""tdpa bench realtime's floor and ratios: keys, counts and arithmetic, never timing values."""
+"""tdpa bench: realtime's floor and ratios, control's cases; keys, counts and arithmetic, never timing values."""
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
-from tdpa.bench import combine_floors, floor_bracket, vs_floor
+from tdpa.bench import combine_floors, control_bench, floor_bracket, vs_floor
 
 
 def _loop(cycles: int, p99: float, p999: float, missed: int, longest: int) -> dict:
@@ -51,3 +53,14 @@ def test_floor_bracket_runs_a_loop_and_a_spin_in_a_child() -> None:
     assert 1 - lp["success_rate"] <= lp["late_share"] + 1e-9 and lp["realtime"]["policy"] == "SCHED_OTHER"
     assert {"spun_s", "stolen_share", "gaps", "longest_gap_ms", "gap_threshold_us"} <= sp.keys()
     assert sp["spun_s"] >= 0.2 and 0 <= sp["stolen_share"] <= 1
+
+
+def test_the_control_bench_times_each_tracker_and_observer_of_both_arms(tmp_path) -> None:
+    """Behaviour only (what it times and writes), never how fast: the machine's timing is not ours."""
+    report = control_bench(repeat=1, out=tmp_path, calls=20)
+    data = json.loads((tmp_path / "control.json").read_text(encoding="utf-8"))
+    assert set(data["arms"]) == {"planar-teleop", "fr3-teleop"}
+    for arm in data["arms"].values():
+        assert set(arm) == {"tracker computed_torque", "tracker nftsm", "slave observer (rbd)", "master observer (rbd)"}
+        assert all(case["us_median"] > 0 and case["ref_units_median"] > 0 for case in arm.values())
+    assert report.endswith(f"wrote {tmp_path / 'control.json'}")

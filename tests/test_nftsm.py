@@ -123,6 +123,9 @@ def test_the_funnel_narrows_resets_around_the_error_and_counts_the_steps_it_clam
     assert f.kappa()[0] == pytest.approx(3.0 / (cfg.p * cfg.reset_margin))  # the error starts inside
     f.step(np.array([3.0]))
     assert f.violations == 1
+    # the goal is lagged as the observer's estimate is: it starts where asked, then follows at ts / (T + ts)
+    assert f.goal(np.array([2.0]))[0] == 2.0
+    assert f.goal(np.array([4.0]))[0] == pytest.approx(2.0 + 2.0 * TS / (cfg.goal_filter_s + TS))
 
 
 def test_the_plugin_builds_from_the_scenario_and_bad_keys_fail_in_one_line() -> None:
@@ -138,6 +141,9 @@ def test_the_plugin_builds_from_the_scenario_and_bad_keys_fail_in_one_line() -> 
         load_scenario("planar-teleop", overrides=[*nftsm, "teleop.tracker.c3=[3.0]"])  # the preset has nftsm.c3
     with pytest.raises(ConfigError, match="unknown key 'teleop.tracker.nftsm.c9'"):
         load_scenario("planar-teleop", overrides=["teleop.tracker.nftsm.c9=1.0"])  # checked, though not picked
+    with pytest.raises(ConfigError, match="applied twice") as err:  # the wall preset feeds computed torque forward
+        load_scenario("planar-teleop-wall", overrides=nftsm)
+    assert "\n" not in str(err.value)
     with pytest.raises(ConfigError, match="observer's estimate") as err:
         load_scenario("planar-teleop", overrides=["teleop.tracker.name=nftsm"])
     assert "\n" not in str(err.value)
@@ -168,7 +174,7 @@ def test_a_step_run_of_the_tracker_reports_its_sliding_time_beside_the_bound() -
 @pytest.mark.parametrize("arm", ["planar", "fr3"])
 def test_the_step_run_presets_carry_the_tele_operation_presets_gains(arm: str) -> None:
     """planar-excite and fr3-excite time the tracker of planar-teleop and fr3-teleop: the same keys."""
-    nftsm = ["teleop.tracker.name=nftsm", "observer.name=disturbance"]
+    nftsm = ["teleop.tracker.name=nftsm", "observer.name=disturbance", "teleop.replay_torque=none"]
     teleop = load_scenario(f"{arm}-teleop", overrides=nftsm).teleop.tracker.params
     excite = load_scenario(f"{arm}-excite", overrides=["excitation.control=tracker"]).teleop.tracker.params
     assert excite == teleop

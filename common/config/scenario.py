@@ -233,6 +233,9 @@ class Scenario:
             if ppc is not None and ppc.enabled and self.observer.name == "none":
                 raise ConfigError(f'teleop.tracker "{self.teleop.tracker.name}" tracks torques with the observer\'s '
                                   'estimate: set observer.name = "disturbance", or teleop.tracker.ppc.enabled = false')
+            if ppc is not None and ppc.enabled and self.teleop.replay_torque == "feedforward":
+                raise ConfigError(f'teleop.tracker "{self.teleop.tracker.name}" tracks the recorded torque itself; fed '
+                                  'forward too, it would be applied twice: set teleop.replay_torque = "none"')
         for arm in arms:
             if arm.fuzzy is not None:
                 FuzzyModel.load(arm.fuzzy, joints=arm.joints(), arm=arm.digest())

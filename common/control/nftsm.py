@@ -187,8 +187,10 @@ class Nftsm:
         if cfg.compensate:
             tau = tau - d.comp
         touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)  # NaN (no observer): False
+        if cfg.ppc.enabled and np.isfinite(d.push_goal).all():
+            goal = self.funnel.goal(d.push_goal)  # lagged as the estimate is, in contact or not
         if cfg.ppc.enabled and touching and np.isfinite(d.push_goal).all():
-            err = d.push_goal - d.push_hat
+            err = goal - d.push_hat
             if not self._touching or d.autonomous != self._autonomous:
                 self.funnel.reset(err)  # at contact onset and at each switch in contact
             tau = tau + c4 * self.funnel.step(err)

@@ -36,12 +36,12 @@ class PpcConfig:
     enabled: bool = field(default=True, metadata=doc(
         "—", "true, false", "Torque tracking: without it the law tracks positions only (the paper's [16]-like "
         "baseline)."))
-    kappa0_nm: float = field(default=5.0, metadata=doc(
+    kappa0_nm: float = field(default=20.0, metadata=doc(
         "N·m", "> kappa_inf_nm, finite", "ϰ0: the funnel's half-width at a reset (raised to the error there when "
         "that is larger)."))
-    kappa_inf_nm: float = field(default=0.5, metadata=doc(
+    kappa_inf_nm: float = field(default=1.0, metadata=doc(
         "N·m", "> 0, finite", "ϰ∞: the funnel's final half-width."))
-    rate_1_s: float = field(default=5.0, metadata=doc(
+    rate_1_s: float = field(default=2.0, metadata=doc(
         "1/s", "> 0, finite", "ı: how fast the funnel narrows."))
     p: float = field(default=1.0, metadata=doc(
         "—", "> 0, finite", "The tangent's range: R(ξ) = tan(π ξ / (2p)) on |ξ| < p."))
@@ -49,6 +49,9 @@ class PpcConfig:
         "—", "in (0, 1)", "The largest |ξ / p| the tangent is evaluated at; a step clamped is a violation."))
     reset_margin: float = field(default=0.5, metadata=doc(
         "—", "in (0, 1)", "At a reset ϰ0 is at least |ℇ| / (p · reset_margin): the error starts inside."))
+    goal_filter_s: float = field(default=0.02, metadata=doc(
+        "s", ">= 0, finite", "The goal's first-order lag: the observer's time constant, so that the goal and the "
+        "estimate it is compared with see a torque alike (0: none)."))
     contact_nm: float = field(default=0.5, metadata=doc(
         "N·m", "> 0, finite", "Contact: the estimated push's largest joint above this. The funnel acts only then, "
         "and is reset at its onset."))
@@ -58,6 +61,7 @@ class PpcConfig:
             positive(getattr(self, key), key)
         if not self.kappa0_nm > self.kappa_inf_nm:
             raise ConfigError(f"kappa0_nm = {self.kappa0_nm} must exceed kappa_inf_nm = {self.kappa_inf_nm}")
+        positive(self.goal_filter_s, "goal_filter_s", allow_zero=True)
         for key in ("clamp", "reset_margin"):
             if not 0.0 < getattr(self, key) < 1.0:
                 raise ConfigError(f"{key} = {getattr(self, key)} must lie in (0, 1)")
@@ -75,6 +79,13 @@ class Funnel:
         self.resets = 0
         self._t = 0.0
         self._kappa0 = np.full(n, cfg.kappa0_nm)
+        self._goal: np.ndarray | None = None
+        self._pull = ts_s / (cfg.goal_filter_s + ts_s)  # the lag's implicit-Euler weight
+
+    def goal(self, raw: np.ndarray) -> np.ndarray:
+        """The goal [N·m], shape (n,), through the first-order lag ``goal_filter_s`` (it starts at ``raw``)."""
+        self._goal = raw.copy() if self._goal is None else self._goal + self._pull * (raw - self._goal)
+        return self._goal
 
     def kappa(self) -> np.ndarray:
         """ϰ(t) [N·m], shape (n,), now."""

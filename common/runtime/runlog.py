@@ -141,8 +141,8 @@ def _load_columns(folder: Path) -> dict[str, np.ndarray]:
             raise ConfigError(f"{folder}: not a tdpa run log (no {name}.npy)")
         try:
             arrays[name] = np.load(path, mmap_mode="r")
-        except (OSError, ValueError, SyntaxError) as exc:  # a torn header, or not a .npy at all
-            raise ConfigError(f"{path}: not a readable .npy file ({exc})") from None
+        except (OSError, ValueError, SyntaxError, EOFError) as exc:  # a torn header (or none yet), or not a .npy
+            raise ConfigError(f"{path}: not a readable .npy file ({exc or type(exc).__name__})") from None
     rows = min(len(a) for a in arrays.values())  # a kill between two fields' appends: the rows all hold
     return _with_later_fields({name: a[:rows] for name, a in arrays.items()})
 
