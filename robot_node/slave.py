@@ -16,7 +16,9 @@ Per step:
    The port runs in both modes: in autonomous mode the proxy, tied to the replaying arm, sends its
    motion to the master. Nothing is reset at a switch.
 3. The tracker (a plugin, common/control/tracker.py) drives the arm: to the proxy in tele-operation, to
-   the replay (common/control/replay.py) in autonomous mode. The coupling's reaction never reaches the
+   the replay (common/control/replay.py) in autonomous mode. Its Demand also holds the push the mode asks
+   (the coupling's pull on the arm, or the recording's push) and the observer's estimate, for a tracker that
+   tracks torques (common/control/nftsm.py). The coupling's reaction never reaches the
    arm; the channel sees it. Both hand-overs are bumpless: the replay starts at the arm (its start modes),
    and at the switch back the target starts at the replay's last one and blends into the proxy over
    ``replay_blend_s``. The proxy is not reset there: the coupling keeps it at the arm in autonomous mode,

@@ -99,17 +99,16 @@ class NftsmConfig(ModelKeys):
     adapt_damping: float = field(default=0.01, metadata=doc(
         "N·m·s/rad", ">= 0, finite", "ς: the adaptive term's extra damping on s."))
     ppc: PpcConfig = field(default_factory=PpcConfig, metadata=doc(
-        "—", "a table", "Prescribed-performance torque tracking ([teleop.tracker.ppc], below)."))
+        "—", "a table", "Prescribed-performance torque tracking ([teleop.tracker.nftsm.ppc], below)."))
 
     def __post_init__(self) -> None:
         super().__post_init__()
         for key in ("k", "varpi"):
             positive(getattr(self, key), key)
         for key in _GAINS:
-            values = getattr(self, key)
-            least = 0.0 if key.startswith("c") else math.ulp(0.0)  # the α must be > 0, the c >= 0
-            if not values or any(not (math.isfinite(v) and v >= least) for v in values):
-                raise ConfigError(f"{key} = {list(values)} must be one or more values {'>= 0' if least == 0.0 else '> 0'}"
+            values, zero_ok = getattr(self, key), key.startswith("c")  # a c may be 0 (its term off), an α not
+            if not values or any(not (math.isfinite(v) and (v >= 0.0 if zero_ok else v > 0.0)) for v in values):
+                raise ConfigError(f"{key} = {list(values)} must be one or more values {'>= 0' if zero_ok else '> 0'}"
                                   " and finite")
         if not (self.gamma1 > 1.0 and math.isfinite(self.gamma1)):
             raise ConfigError(f"gamma1 = {self.gamma1} must be > 1 and finite")
@@ -156,6 +155,7 @@ class Nftsm:
         self.reset()
 
     def reset(self) -> None:
+        self.funnel.new_session()
         self.theta = np.zeros(self.n)  # θ̂ [N·m], the adaptive term
         self._dq: np.ndarray | None = None
         self._autonomous: bool | None = None
@@ -189,11 +189,11 @@ class Nftsm:
         touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)  # NaN (no observer): False
         if cfg.ppc.enabled and np.isfinite(d.push_goal).all():
             goal = self.funnel.goal(d.push_goal)  # lagged as the estimate is, in contact or not
-        if cfg.ppc.enabled and touching and np.isfinite(d.push_goal).all():
-            err = goal - d.push_hat
-            if not self._touching or d.autonomous != self._autonomous:
-                self.funnel.reset(err)  # at contact onset and at each switch in contact
-            tau = tau + c4 * self.funnel.step(err)
+            if touching:
+                err = goal - d.push_hat
+                if not self._touching or d.autonomous != self._autonomous:
+                    self.funnel.reset(err)  # at contact onset and at each switch in contact
+                tau = tau + c4 * self.funnel.step(err)
         self._touching = touching
         self._autonomous = d.autonomous
         if cfg.adaptive:

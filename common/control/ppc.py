@@ -82,6 +82,10 @@ class Funnel:
         self._goal: np.ndarray | None = None
         self._pull = ts_s / (cfg.goal_filter_s + ts_s)  # the lag's implicit-Euler weight
 
+    def new_session(self) -> None:
+        """Forget the goal's lag (a new session's goal starts where asked); the counts run on over the run."""
+        self._goal = None
+
     def goal(self, raw: np.ndarray) -> np.ndarray:
         """The goal [N·m], shape (n,), through the first-order lag ``goal_filter_s`` (it starts at ``raw``)."""
         self._goal = raw.copy() if self._goal is None else self._goal + self._pull * (raw - self._goal)
