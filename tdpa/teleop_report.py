@@ -4,6 +4,9 @@ fields, as lockstep writes them and the merge of a real run's two logs gives the
 * ``modes``: each switch, ``{mode, epoch, t_req, t_slave, t_ack, forced}`` [s] (None where it did not happen);
 * ``switch_error_rad``: per slave switch, the peak |q_ref - q_s| in the ``SWITCH_WINDOW_S`` after it, and
   ``switch_error_max_rad``;
+* ``switch_limited_steps``: per slave switch, the steps within ``SWITCH_WINDOW_S`` either side of it in which the
+  torque applied was not the one commanded (the clamp at the motors' limits or the rate limit acted; None for a
+  log from before ``tau_applied``);
 * ``teleop_rms_rad``: |q_s - q_m(t - T1)| over the tele-operated cycles (the master as the slave received it),
   and ``teleop_tracking_rms_rad``: the tracker's |q_ref - q_s| over them (its target the proxy);
 * ``autonomous_rms_rad``: |q_ref - q_s| over the cycles that replay the recording (the approach excluded);
@@ -41,6 +44,7 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
     e_min, e_last, n_rows = np.inf, np.nan, 0
     starts = [m["t_slave"] for m in modes if m["t_slave"] is not None]
     peaks = [0.0] * len(starts)
+    limited: list[int | None] = [0] * len(starts)
     backs = [m["t_req"] for m in modes if m["mode"] == "teleop" and m["t_req"] is not None]
     drift = [np.nan] * len(backs)
     for c in rows:
@@ -58,10 +62,15 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
             cut = c[alpha] > 0
             pc[name]["teleop"] += int(np.count_nonzero(cut & (c[mode_col] == 0)))
             pc[name]["autonomous"] += int(np.count_nonzero(cut & (c[mode_col] == 1)))
+        applied = c["tau_applied"]
+        cut = (applied != c["tau_r"]).any(axis=1)  # NaN (an earlier log's): != is True, told apart below
         for i, t0 in enumerate(starts):
             window = (t >= t0 - 1e-12) & (t < t0 + SWITCH_WINDOW_S) & np.isfinite(e_ref)
             if window.any():
                 peaks[i] = max(peaks[i], float(e_ref[window].max()))
+            around = (t >= t0 - SWITCH_WINDOW_S) & (t < t0 + SWITCH_WINDOW_S)
+            if around.any() and limited[i] is not None:
+                limited[i] = None if np.isnan(applied[around]).any() else limited[i] + int(np.count_nonzero(cut & around))
         for i, t0 in enumerate(backs):
             if np.isnan(drift[i]) and len(t) and t[0] - 0.5 * ts_s <= t0 <= t[-1] + 0.5 * ts_s:
                 j = int(np.clip(np.searchsorted(t, t0), 1, len(t) - 1)) if len(t) > 1 else 0
@@ -79,6 +88,7 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
         "modes": modes,
         "switch_error_rad": peaks,
         "switch_error_max_rad": max(peaks, default=None),
+        "switch_limited_steps": limited,
         "teleop_rms_rad": rms("teleop"),
         "teleop_tracking_rms_rad": float(np.sqrt(tracking["teleop"][0] / tracking["teleop"][1]))
         if tracking["teleop"][1] else None,

@@ -57,6 +57,7 @@ def test_the_replay_starts_where_the_slave_is_and_leaves_no_drift(short) -> None
     assert np.linalg.norm(log["q_ref"][first] - log["q_r"][first]) < 1e-9  # the approach starts at the slave
     assert set(np.unique(log["replay"][auto])) == {1.0, 2.0, 3.0}  # approach, replay, done
     t_to_a, a_to_t = s["switch_error_rad"]
+    assert s["switch_limited_steps"] == [0, 0]  # no torque clamped or rate-limited within 0.5 s of a switch
     assert t_to_a <= 2 * s["autonomous_rms_rad"] + 1e-6
     assert a_to_t <= 2 * s["teleop_tracking_rms_rad"]
     assert s["drift_after_rad"][0] <= s["teleop_rms_rad"]
@@ -135,3 +136,24 @@ def test_the_summary_names_the_switches(short) -> None:
     assert {"modes", "switch_error_rad", "teleop_rms_rad", "autonomous_rms_rad", "drift_after_rad",
             "passivity_ok", "stable", "pc_active_steps", "slave_terminal_J"} <= set(s)
     assert set(s["pc_active_steps"]) == {"master", "slave"}
+
+
+def test_the_steps_limited_around_a_switch_are_counted_within_half_a_second_either_side() -> None:
+    from tdpa.teleop_report import teleop_figures
+
+    n, ts = 3000, 1e-3
+    t = np.arange(n) * ts
+    zero, nan = np.zeros((n, 2)), np.full((n, 2), np.nan)
+    cmd = np.ones((n, 2))
+    applied = cmd.copy()
+    applied[[400, 800, 1499, 2900], 0] = 0.5  # clamped at 0.4, 0.8, 1.499 and 2.9 s
+    rows = {"t": t, "q_r": zero, "q_ref": zero, "mode_s": (t >= 1.0).astype(float), "q_mr": zero,
+            "replay": np.zeros(n), "q_m": zero, "q_sr": zero, "mode_m": np.zeros(n), "alpha_m": np.zeros(n),
+            "alpha_s": np.zeros(n), "E_obs": np.zeros(n), "tau_r": cmd, "tau_applied": applied}
+    figures = {}
+    for t_slave in (2.2, 1.0, 0.3):  # [1.7, 2.7): none; [0.5, 1.5): 0.8 and 1.499 s; [-0.2, 0.8): 0.4 s
+        modes = [{"mode": "autonomous", "epoch": 1, "t_req": t_slave, "t_slave": t_slave, "t_ack": t_slave,
+                  "forced": False}]
+        figures[t_slave] = teleop_figures([rows], modes, ts)["switch_limited_steps"]
+    assert figures == {2.2: [0], 1.0: [2], 0.3: [1]}
+    assert teleop_figures([{**rows, "tau_applied": nan}], modes, ts)["switch_limited_steps"] == [None]
