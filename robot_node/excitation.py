@@ -7,6 +7,7 @@ gravity, which the plant compensates as on the real arm.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -25,24 +26,13 @@ class ExcitationStep(NamedTuple):
     dq_target: np.ndarray
 
 
-class HoldTarget:
-    """The target ``q0`` [rad], shape (n,), at rest (``trajectory = "hold"``)."""
+class HeldTarget:
+    """The target ``q0`` [rad], shape (n,), at rest, and ``q0 + step`` [rad] from ``at_s`` [s] on: ``trajectory =
+    "hold"`` (no step) or ``"step"``."""
 
-    def __init__(self, q0: np.ndarray) -> None:
+    def __init__(self, q0: np.ndarray, step: np.ndarray | None = None, at_s: float = math.inf) -> None:
         self.q0 = np.asarray(q0, dtype=float).copy()
-        self._zero = np.zeros_like(self.q0)
-
-    def at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.q0, self._zero, self._zero
-
-
-class StepTarget:
-    """The target ``q0`` [rad], shape (n,), at rest, and ``q0 + step`` [rad] from ``at_s`` [s] on (``trajectory =
-    "step"``)."""
-
-    def __init__(self, q0: np.ndarray, step: np.ndarray, at_s: float) -> None:
-        self.q0 = np.asarray(q0, dtype=float).copy()
-        self.q1 = self.q0 + step
+        self.q1 = self.q0 if step is None else self.q0 + step
         self.at_s = at_s
         self._zero = np.zeros_like(self.q0)
 
@@ -54,7 +44,7 @@ class ExcitationCore:
     """The PD of gains ``kp`` [N·m/rad] and ``kd`` [N·m·s/rad], shape (n,), or the ``tracker`` when given, on
     ``target`` (an object with ``at(t_s) -> (q, dq, ddq)``)."""
 
-    def __init__(self, target: FourierExcitation | HoldTarget | StepTarget, kp: np.ndarray, kd: np.ndarray,
+    def __init__(self, target: FourierExcitation | HeldTarget, kp: np.ndarray, kd: np.ndarray,
                  tracker: Tracker | None = None) -> None:
         self.target = target
         self.kp = np.asarray(kp, dtype=float)
@@ -68,9 +58,9 @@ class ExcitationCore:
         are drawn from ``scenario.seed``."""
         e, n = scenario.excitation, len(q0)
         if e.trajectory == "hold":
-            target: FourierExcitation | HoldTarget | StepTarget = HoldTarget(q0)
+            target: FourierExcitation | HeldTarget = HeldTarget(q0)
         elif e.trajectory == "step":
-            target = StepTarget(q0, e.per_joint("step_rad", n), e.step_at_s)
+            target = HeldTarget(q0, e.per_joint("step_rad", n), e.step_at_s)
         else:
             target = FourierExcitation(q0, harmonics=e.harmonics, period_s=e.period_s,
                                        amplitude_rad=e.per_joint("amplitude_rad", n),

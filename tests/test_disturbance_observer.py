@@ -11,16 +11,7 @@ from common.control.disturbance_observer import DisturbanceObserver
 from common.control.dynamics import stick_slack
 from common.control.observer import NoObserver
 from common.errors import ConfigError
-
-
-class _CoupledArm:
-    """M q̈ + D q̇ = τ + τ_ext with a constant, strongly coupled M [kg·m²] and D [N·m·s/rad]."""
-
-    M = np.array([[1.0, 0.6], [0.6, 0.5]])
-    D = np.array([0.5, 0.2])
-
-    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.M, self.D * dq, np.zeros(2)
+from coupled_arm import CoupledArm
 
 
 class _StickyJoint:
@@ -46,7 +37,7 @@ class _StickyJoint:
 
 
 def test_a_torque_step_is_estimated_first_order_with_its_time_constant_and_no_steady_error() -> None:
-    arm, ts, T = _CoupledArm(), 1e-3, 0.02
+    arm, ts, T = CoupledArm(), 1e-3, 0.02
     obs = DisturbanceObserver(arm, 2, ts, time_constant_s=T, comp_limit_nm=0.5)
     q, dq = np.zeros(2), np.zeros(2)
     push = np.array([1.0, -2.0])
@@ -54,8 +45,7 @@ def test_a_torque_step_is_estimated_first_order_with_its_time_constant_and_no_st
     hat = []
     for k in range(200):
         ext = push if k >= 20 else np.zeros(2)
-        ddq = np.linalg.solve(arm.M + ts * np.diag(arm.D), tau + ext - arm.D * dq)  # damping implicit, as MuJoCo's
-        dq = dq + ts * ddq
+        dq = arm.step(dq, tau + ext, ts)
         q = q + ts * dq
         hat.append(obs.estimate(q, dq, tau).copy())
     hat = np.array(hat)

@@ -14,29 +14,13 @@ from common.control.nftsm import Nftsm, NftsmConfig, gamma2
 from common.control.ppc import Funnel, PpcConfig
 from common.control.tracker import TRACKERS, Demand
 from common.errors import ConfigError
+from coupled_arm import CoupledArm
 
 TS = 1e-3
 
 
-class _CoupledArm:
-    """M q̈ + D q̇ = τ + τ_ext, with a constant, strongly coupled M [kg·m²] and D [N·m·s/rad]: the model is exact."""
-
-    M = np.array([[1.0, 0.6], [0.6, 0.5]])
-    D = np.array([0.5, 0.2])
-
-    def terms(self, q, dq, ddq):
-        return self.M, self.D * dq, np.zeros(2)
-
-    def feedforward(self, q, dq, ddq, dq_r, ddq_r):
-        return self.M @ ddq_r + self.D * dq_r
-
-    def step(self, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """dq after one step of tau [N·m] (the damping implicit, as MuJoCo's)."""
-        return dq + TS * np.linalg.solve(self.M + TS * np.diag(self.D), tau - self.D * dq)
-
-
 def _nftsm(arm=None, limits=np.inf, **cfg) -> Nftsm:
-    return Nftsm(NftsmConfig(**cfg), arm or _CoupledArm(), 2, TS, np.full(2, limits))
+    return Nftsm(NftsmConfig(**cfg), arm or CoupledArm(), 2, TS, np.full(2, limits))
 
 
 def test_gamma2_follows_the_schedule_of_42() -> None:
@@ -48,14 +32,14 @@ def test_gamma2_follows_the_schedule_of_42() -> None:
 def test_a_target_step_reaches_the_varpi_ball_within_the_bound_and_then_keeps_converging() -> None:
     """0.05 rad on both joints at rest, exact model: s = 0 is reached, then r slides to ϖ within the bound of
     (67)-(68), and on to ϖ/10 (only asymptotically: both exponents exceed 1 there)."""
-    arm = _CoupledArm()
+    arm = CoupledArm()
     tracker = _nftsm(arm)
     q, dq = np.zeros(2), np.zeros(2)
     target = Demand.of_positions(np.full(2, 0.05), np.zeros(2), np.zeros(2))
     reach = tenth = None
     for k in range(5000):
         tau = tracker.compute(q, dq, target)
-        dq = arm.step(dq, tau)
+        dq = arm.step(dq, tau, TS)
         q = q + TS * dq
         err = np.abs(q - 0.05).max()
         if reach is None and err <= tracker.cfg.varpi:

@@ -121,21 +121,21 @@ class RigidBodyDynamics:
         self._coriolis = pinocchio.computeCoriolisMatrix
         self._zero = np.zeros(self.rbd.n)
 
+    def _mass(self, q: np.ndarray) -> np.ndarray:
+        """M(q) [N·m·s²/rad], shape (n, n), whole: crba fills its upper triangle."""
+        M = self._crba(self.rbd.model, self.rbd.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
     def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        m, d = self.rbd.model, self.rbd.data
-        M = self._crba(m, d, q)
-        M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
         dry, slack = stick_slack(self.friction, dq, FRICTION_EPS_RAD_S)
-        return M, self.rbd.inverse_dynamics(q, dq, self._zero) + dry, slack
+        return self._mass(q), self.rbd.inverse_dynamics(q, dq, self._zero) + dry, slack
 
     def feedforward(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, dq_r: np.ndarray,
                     ddq_r: np.ndarray) -> np.ndarray:
-        m, d = self.rbd.model, self.rbd.data
-        M = self._crba(m, d, q)
-        M = np.triu(M) + np.triu(M, 1).T
-        C = self._coriolis(m, d, q, dq)
+        m = self.rbd.model
+        C = self._coriolis(m, self.rbd.data, q, dq)
         dry = stick_slack(self.friction, dq_r, FRICTION_EPS_RAD_S)[0]
-        return M @ ddq_r + C @ dq_r + m.damping * dq_r + dry
+        return self._mass(q) @ ddq_r + C @ dq_r + m.damping * dq_r + dry
 
 
 class FuzzyDynamics:
@@ -160,10 +160,14 @@ class FuzzyDynamics:
         self._x = np.zeros(3 * model.n_dof)
         self._floor: float | None = None
 
-    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _crisp(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray):
+        """The crisp model (common.physics.fuzzy_model.Crisp) at ``x = [q̈, q̇, q]``."""
         n, x = self.model.n_dof, self._x
         x[:n], x[n:2 * n], x[2 * n:] = ddq, dq, q
-        c = self.model.crisp(x)
+        return self.model.crisp(x)
+
+    def terms(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = self._crisp(q, dq, ddq)
         w, V = np.linalg.eigh(0.5 * (c.M + c.M.T))
         if self._floor is None:
             self._floor = self.SPD_FLOOR * max(float(w.mean()), np.finfo(float).eps)
@@ -175,9 +179,7 @@ class FuzzyDynamics:
                     ddq_r: np.ndarray) -> np.ndarray:
         """The crisp model's own M (a feedforward inverts nothing) and C at x, its D q and E, with E's dry
         friction moved to q̇_r."""
-        n, x = self.model.n_dof, self._x
-        x[:n], x[n:2 * n], x[2 * n:] = ddq, dq, q
-        c = self.model.crisp(x)
+        c = self._crisp(q, dq, ddq)
         eps = self.model.friction_eps
         return c.M @ ddq_r + c.C @ dq_r + c.D @ q + c.E + c.F * (coulomb(dq_r, eps) - coulomb(dq, eps))
 
