@@ -17,6 +17,13 @@ States: ``waiting`` (no slave packet yet) and ``lost`` (none for ``safe_after`` 
 master's local damping and send u = 0; ``active`` runs the port. A new slave session restarts the
 energies and the mode protocol.
 
+``teleop.master_law = "nftsm"``: in autonomous mode (from the slave's ack) the paper's master law (56), an NFTSM
+tracker on the master's model, drives the master toward the received slave position q_s, with the velocity
+the slave's stamps give it (Δq_s over Δt_s between fresh packets) and the hand's estimated torque compensated,
+in place of the position channel's spring; the port's torque stays, so the channel is as passive as before.
+The target is a delayed signal, not a feedback through the channel: the slave replays on its own then. In
+tele-operation the master is its port: (56) there would servo the master toward a slave a round trip late.
+
 ``channel = "raw-positions"`` (the Fig. 3 ablation): no wave and no PC; the master sends dq_m and q_m
 and feels ``b k_m (q_s - q_m) + b (dq_s - dq_m)`` from the received slave state in both modes (a
 position-position bilateral coupling, the same spring and damping the wave system's master has).
@@ -25,7 +32,7 @@ position-position bilateral coupling, the same spring and damping the wave syste
 from __future__ import annotations
 
 from enum import Enum, StrEnum
-from typing import Iterable, NamedTuple
+from typing import Any, Iterable, NamedTuple
 
 import numpy as np
 
@@ -34,6 +41,7 @@ from common.config.scenario import Scenario
 from common.config.teleop import TeleopSection
 from common.control.trajectory import Ramp
 from common.control.mode import MODE_CODE, MODES_BY_CODE, Mode, ModeRequester, OperatorSwitch
+from common.control.tracker import Demand, Tracker
 from common.errors import ConfigError, RemoteError
 from common.runtime.records import MasterRecord
 from common.state_machine import StateMachine
@@ -79,12 +87,13 @@ class OperatorCore:
 
     ``b`` [N·m·s/rad], shape (n,): the wave impedance; ``port``: the master's wave PO/PC; ``k_m`` [1/s]: the
     position channel's gain; ``damping`` [N·m·s/rad], shape (n,): the master's local damping outside
-    ``active``. ``requester`` holds the mode protocol; ``events`` the link's losses and new sessions.
+    ``active``; ``tracker``: the master law's (None: the impedance master). ``requester`` holds the mode
+    protocol; ``events`` the link's losses and new sessions.
     """
 
     def __init__(self, *, n_dof: int, ts_s: float, b: np.ndarray, port: WavePort, security: Security, session: int,
                  config: bytes, teleop: TeleopSection, damping: np.ndarray, safe_after: int = 20,
-                 raw: bool = False) -> None:
+                 raw: bool = False, tracker: Tracker | None = None) -> None:
         self.n = n_dof
         self.ts = ts_s
         self.b = b
@@ -94,6 +103,7 @@ class OperatorCore:
         self.damping = damping
         self.safe_after = safe_after
         self.raw = raw
+        self.tracker = tracker
         self.envelope = Envelope(ROLE_OPERATOR, security, session, max_payload=max_payload(MAX_DOF), config=config,
                                  peer_role=ROLE_ROBOT)
         # as the cloud: it takes any slave session, and the slave only this process's packets
@@ -109,13 +119,17 @@ class OperatorCore:
         self.link = PeerLink()  # the newest fresh slave packet's echo, its round trip, the cycles since it
         self.v_rx = np.zeros(n_dof)  # the newest slave wave (raw: dq_s) and position
         self.q_sr = np.full(n_dof, np.nan)
+        self.dq_sr = np.zeros(n_dof)  # its velocity from the slave's stamps [rad/s]
+        self._t_sr: int | None = None  # the stamp of the packet q_sr came in [ns]
         self.tau = np.zeros(n_dof)
         self.bad_acks = 0  # slave acks of an epoch this operator never sent, dropped
         self._silent = np.zeros(n_dof)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, n_dof: int, security: Security, session: int) -> "OperatorCore":
-        """The operator station of ``scenario`` for a master of ``n_dof`` joints (the slave's count)."""
+    def from_scenario(cls, scenario: Scenario, n_dof: int, security: Security, session: int,
+                      model: Any = None) -> "OperatorCore":
+        """The operator station of ``scenario`` for a master of ``n_dof`` joints (the slave's count); ``model``: the
+        master's dynamic model (common.physics.pinocchio_model.PinocchioModel), which the master law needs."""
         t, tp = scenario.teleop, scenario.tdpa
         own = dict(tp.params)["wave"]
         ts = scenario.scenario.ts_s
@@ -125,7 +139,8 @@ class OperatorCore:
                    port=WavePort(ts, enabled=tp.enabled and t.channel == "wave", delay_rate_bound=own.delay_rate_bound),
                    security=security, session=session, config=SharedConfig.of(scenario, n_dof).digest(), teleop=t,
                    damping=t.per_joint("master_damping_nms", n_dof), safe_after=scenario.robot.safe_after_cycles,
-                   raw=t.channel == "raw-positions")
+                   raw=t.channel == "raw-positions",
+                   tracker=scenario.build_master_tracker(model) if model is not None else None)
 
     @property
     def state(self) -> OperatorState:
@@ -140,8 +155,11 @@ class OperatorCore:
         """Ask the slave for ``mode`` from the next packet on (at this cycle); False if it is asked already."""
         return self.requester.request(mode, self.cycle)
 
-    def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray) -> OperatorStep:
-        """One control cycle. q [rad], dq [rad/s], shape (n,): the master now; now_ns: this node's clock [ns]."""
+    def step(self, *, now_ns: int, inbox: Iterable[bytes], q: np.ndarray, dq: np.ndarray,
+             comp: np.ndarray | None = None) -> OperatorStep:
+        """One control cycle. q [rad], dq [rad/s], shape (n,): the master now; now_ns: this node's clock [ns];
+        comp [N·m], shape (n,): the master observer's capped estimate of the hand's torque (none: zeros), which
+        the master law compensates."""
         settled = None
         pkt = self.rx.take(inbox)
         if pkt is not None:
@@ -152,7 +170,7 @@ class OperatorCore:
                 self.session_cycle = self.cycle
             elif left is OperatorState.LOST:
                 self.events.append({"event": "link back", "cycle": self.cycle})
-            self.v_rx, self.q_sr = pkt.v, pkt.q_s
+            self._slave_state(pkt)
             if self.rx.acked:  # the slave's energy and ack belong to this session
                 self.port.receive_peer_energy(pkt.e_in)
                 settled = self._ack(pkt) or settled
@@ -163,6 +181,11 @@ class OperatorCore:
         w_m = self.channel.step()
         if self.machine.state is OperatorState.ACTIVE:
             tau, u = self._raw(q, dq) if self.raw else self._port_step(q, dq, w_m)
+            if self.tracker is not None and self.mode is Mode.AUTONOMOUS and np.isfinite(self.q_sr[0]):
+                zero = self._silent
+                nan = np.full(self.n, np.nan)  # no push to track on the master
+                tau = tau + self.tracker.compute(q, dq, Demand(self.q_sr, self.dq_sr, zero, True, nan, nan,
+                                                               zero if comp is None else comp))
         else:
             tau, u = -self.damping * dq, self._silent
         self.tau = tau
@@ -185,6 +208,13 @@ class OperatorCore:
         return MasterRecord(q, dq, self.tau, tau_h, tau_h_hat, e_h, self.q_sr, MODE_CODE[self.mode], self.channel.value, p.coef,
                             p.e_in, p.e_out, p.e_diss, p.w)
 
+    def _slave_state(self, pkt: SlavePacket) -> None:
+        """The slave's wave (raw: dq_s) and position, and the position's velocity over the slave's stamps (the
+        receiver passes only packets newer than the last; a new session starts the stamps again)."""
+        if self._t_sr is not None and pkt.t_ns > self._t_sr:
+            self.dq_sr = (pkt.q_s - self.q_sr) / ((pkt.t_ns - self._t_sr) * 1e-9)
+        self.v_rx, self.q_sr, self._t_sr = pkt.v, pkt.q_s, pkt.t_ns
+
     def _ack(self, pkt: SlavePacket) -> OperatorSwitch | None:
         """Take the slave's mode ack; an ack the requester cannot take (an epoch never sent) is dropped and counted."""
         try:
@@ -192,7 +222,9 @@ class OperatorCore:
         except RemoteError:
             self.bad_acks += 1
             return None
-        if settled is not None and self.cfg.position_channel == "role":
+        if settled is not None and self.tracker is not None and settled.mode is Mode.AUTONOMOUS:
+            self.tracker.reset()
+        if settled is not None and self.cfg.position_channel == "role" and self.tracker is None:
             self.channel.target = 1.0 if settled.mode is Mode.AUTONOMOUS else 0.0
         return settled
 
@@ -222,6 +254,7 @@ class OperatorCore:
                                 "slave_session": f"{self.rx.peer_session:016x}"})
         self.slave_session = self.rx.peer_session
         self.port.new_session()
+        self._t_sr, self.dq_sr = None, np.zeros(self.n)
         if first:  # a request made before any slave answered stands: the first slave acts on it
             return None
         was = self.requester.mode_req is Mode.AUTONOMOUS or self.requester.active is Mode.AUTONOMOUS

@@ -14,6 +14,7 @@ from common.config.scenario import Scenario
 from common.control.mode import Mode
 from common.errors import ConfigError
 from common.physics.mujoco_plant import MujocoPlant
+from common.physics.pinocchio_model import PinocchioModel
 from common.runtime.records import MasterRecord
 from common.wire.envelope import Security
 from operator_node.core import OperatorCore
@@ -41,7 +42,8 @@ class OperatorStation:
         if n_dof is not None and self.plant.n != n_dof:
             raise ConfigError(f"teleop.master_model has {self.plant.n} joints, the slave {n_dof}")
         n_dof = self.plant.n
-        self.core = OperatorCore.from_scenario(scenario, n_dof, security, session)
+        model = PinocchioModel(scenario.master_path(), scenario.robot.site) if t.master_law != "impedance" else None
+        self.core = OperatorCore.from_scenario(scenario, n_dof, security, session, model)
         self.human = Human(t.human, n_dof, scenario.scenario.ts_s)
         self.observer = t.master_observer.build(scenario.observer_arm(master=True), scenario.scenario.ts_s)
         self.pending = list(t.switch)  # the scripted requests still to make
@@ -63,7 +65,7 @@ class OperatorStation:
         tau_h_hat = self.observer.estimate(q, dq, plant.applied)  # of the hand, from the motors' last torque
         while self.pending and self.pending[0].t <= t_s:
             self.request(self.pending.pop(0).mode, t_s)
-        step = self.core.step(now_ns=now_ns, inbox=inbox, q=q, dq=dq)
+        step = self.core.step(now_ns=now_ns, inbox=inbox, q=q, dq=dq, comp=self.observer.compensation())
         if step.settled is not None and step.settled.mode is Mode.TELEOP:
             self.human.grasp(t_s, q)
         tau_h = self.human.step(t_s, q, dq)

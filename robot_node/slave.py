@@ -133,6 +133,7 @@ class SlaveCore:
         self._silent = zero
         self._nan = np.full(n_dof, np.nan)
         self._push_hat, self._comp = self._nan, zero
+        self._push_goal = self._nan  # the push the tracker was last asked for [N·m]
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, security: Security, session: int) -> "SlaveCore":
@@ -227,8 +228,8 @@ class SlaveCore:
         port = self.port
         if replay is None:
             replay = REPLAY_STATES.index(self.replay.state) if self.replay is not None else 0
-        return SlaveRecord(self.p, self.dp, self.q_ref, self.q_mr, self.tau_int, MODE_CODE[self.mode], replay,
-                           self.channel.value if w_s is None else w_s, port.coef, port.e_in, port.e_out,
+        return SlaveRecord(self.p, self.dp, self.q_ref, self.q_mr, self.tau_int, self._push_goal, MODE_CODE[self.mode],
+                           replay, self.channel.value if w_s is None else w_s, port.coef, port.e_in, port.e_out,
                            port.e_diss, port.w)
 
     def _port_step(self, q: np.ndarray, dq: np.ndarray, w_s: float) -> np.ndarray:
@@ -275,11 +276,12 @@ class SlaveCore:
             self.q_ref = target
             pull = self.k_c * (self.p - q) + self.b_c * (self.dp - dq)  # what the coupling asks the arm to push
             return self.tracker.compute(q, dq, self._demand(target, rate, zero, False, pull))
-        self.q_ref = np.full(self.n, np.nan)
+        self.q_ref, self._push_goal = np.full(self.n, np.nan), self._nan
         return -self.safe_damping * dq
 
     def _demand(self, q_ref: np.ndarray, dq_ref: np.ndarray, ddq_ref: np.ndarray, autonomous: bool,
                 push_goal: np.ndarray) -> Demand:
+        self._push_goal = push_goal
         return Demand(q_ref, dq_ref, ddq_ref, autonomous, push_goal, self._push_hat, self._comp)
 
     def _switch(self, transition: Transition | None, q: np.ndarray, dq: np.ndarray) -> Transition | None:

@@ -195,6 +195,12 @@ def _presets(ctx: click.Context, param: click.Parameter, value: str) -> list[str
     return _names(value, DELAY_PRESETS, "delay preset")
 
 
+def _baselines(ctx: click.Context, param: click.Parameter, value: str) -> list[str]:
+    from tdpa.baselines import BASELINES
+
+    return _names(value, BASELINES, "baseline")
+
+
 def _schemes(ctx: click.Context, param: click.Parameter, value: str) -> list[str]:
     from common.config.tdpa import SCHEMES
 
@@ -207,7 +213,9 @@ Examples:
       --variants no-tdpa,baseline,modified --seeds 3 --jobs 2 --out runs/sweep
   tdpa sweep planar-fig5 --rtt-ms 0,100,200 --variants baseline,modified --set tdpa.energy.eta=0.5
   tdpa sweep fr3-circle --rtt-ms 80,160 --presets 100±50ms,200±100ms,sharp-1500±1100ms \
-      --schemes energy,wave --seeds 3""")
+      --schemes energy,wave --seeds 3
+  tdpa sweep planar-teleop-wall --presets 200±100ms --variants modified --seeds 3 \
+      --baselines nftsm,computed-torque,position-replay,raw-positions --keep-logs""")
 @click.argument("scenario")
 @click.option("--rtt-ms", "rtts", default="", callback=_floats_or_none,
               help="Round-trip delays [ms], comma-separated; split evenly over the two directions.")
@@ -218,42 +226,54 @@ Examples:
               help="Channel schemes to compare on the same seeds, comma-separated (energy, wave; default: the scenario's).")
 @click.option("--variants", "variants", default=("baseline,modified",), multiple=True, callback=_variants,
               help="Comma-separated variants (default baseline,modified).")
+@click.option("--baselines", "baselines", default="", callback=_baselines,
+              help="A tele-operation scenario's compared methods, comma-separated (nftsm, computed-torque, "
+                   "position-replay, raw-positions; default: the scenario's own tracker). Writes OUT/baselines.md.")
 @click.option("--seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1 per point.")
 @click.option("--jobs", type=click.IntRange(1), default=None, help="Worker processes (default: CPU count).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key, for every run.")
 @click.option("--keep-logs", is_flag=True, help="Keep every run's log (log/) and summary.json under OUT/runs/.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/sweep-SCENARIO).")
-def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[str], variants: list[str], seeds: int,
-          jobs: int | None, overrides: tuple[str, ...], keep_logs: bool, out: Path | None) -> None:
+def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[str], variants: list[str],
+          baselines: list[str], seeds: int, jobs: int | None, overrides: tuple[str, ...], keep_logs: bool,
+          out: Path | None) -> None:
     """Run SCENARIO at every (RTT or preset) x scheme x variant x seed in lockstep, in parallel.
 
     Writes OUT/sweep.csv, OUT/sweep.json (one row per run) and OUT/mse_vs_rtt.png (cf. paper Fig. 7),
     and prints a table of the mean in-plane MSE per RTT and variant. A tele-operation scenario's sweep has
-    a row per run with its switches and errors (docs/SUMMARIES.md), and no MSE figure.
+    a row per run with its switches and errors (docs/SUMMARIES.md), and no MSE figure; with --baselines, also
+    OUT/baselines.md, a table per network comparing them over the seeds.
     """
     import os
 
     from tdpa.plots import mse_vs_rtt
-    from tdpa.report import sweep_table, teleop_sweep_table
+    from tdpa.report import baseline_table, sweep_table, teleop_sweep_table
     from tdpa.sweep import RunSpec, preset_rtt_ms, sweep as run_sweep, write_rows
 
     if not rtts and not presets:
         raise click.UsageError("give --rtt-ms and/or --presets")
-    _networked(load_scenario(scenario, overrides=list(overrides)))  # fail fast, before any process starts
+    sc = _networked(load_scenario(scenario, overrides=list(overrides)))  # fail fast, before any process starts
+    if baselines and not sc.teleop.enabled:
+        raise ConfigError(f"--baselines compares a tele-operation scenario's trackers; {scenario} has no [teleop]")
     out = out or Path("runs") / f"sweep-{Path(scenario).stem}"
     points = [(rtt, "") for rtt in rtts] + [(preset_rtt_ms(p), p) for p in presets]
-    specs = [RunSpec(scenario, rtt, v, s, tuple(overrides), scheme, preset) for rtt, preset in points
-             for scheme in (schemes or [""]) for v in variants for s in range(seeds)]
+    specs = [RunSpec(scenario, rtt, v, s, tuple(overrides), scheme, preset, b) for rtt, preset in points
+             for b in (baselines or [""]) for scheme in (schemes or [""]) for v in variants for s in range(seeds)]
     jobs = jobs or os.cpu_count() or 1
     with click.progressbar(length=len(specs), label=f"{len(specs)} runs on {jobs} processes",
                            file=sys.stderr) as bar:
         rows = run_sweep(specs, jobs=jobs, runs_dir=out / "runs" if keep_logs else None,
                          on_done=lambda row: bar.update(1))
     files = write_rows(out, rows, {"scenario": scenario, "rtt_ms": rtts, "presets": presets, "schemes": schemes,
-                                   "variants": variants, "seeds": seeds, "overrides": list(overrides)})
+                                   "variants": variants, "baselines": baselines, "seeds": seeds,
+                                   "overrides": list(overrides)})
     if rows and "requests" in rows[0]:  # tele-operation: a row per run, no MSE
         click.echo(teleop_sweep_table(rows))
+        if baselines:
+            files.append(out / "baselines.md")
+            files[-1].write_text(baseline_table(rows, scenario) + "\n", encoding="utf-8")
+            click.echo(files[-1].read_text(encoding="utf-8"), nl=False)
     else:
         files.append(mse_vs_rtt(rows, out / "mse_vs_rtt.png", title=f"{scenario}: in-plane MSE over RTT"))
         click.echo(sweep_table(rows))

@@ -283,7 +283,11 @@ def _teleop_columns(runs: list[tuple[dict[str, np.ndarray], dict[str, Any]]], pa
         ax.legend(handles=ax.get_legend_handles_labels()[0] + styles, fontsize=7, ncol=2, loc="best")
         ax.set_ylabel("joints [rad]")
         passive = "passivity ok" if s.get("passivity_ok") else "passivity VIOLATED"
-        ax.set_title(f"{s['scenario']} [{s['variant']}]:\nteleop rms {_rms(s.get('teleop_rms_rad'))}, "
+        tele = s.get("config", {}).get("teleop", {})
+        how = ", ".join([tele.get("tracker", {}).get("name", "?"), *(["raw positions"] if tele.get("channel") ==
+                                                                     "raw-positions" else []),
+                         *(["torque fed forward"] if tele.get("replay_torque") == "feedforward" else [])])
+        ax.set_title(f"{s['scenario']} [{s['variant']}], {how}:\nteleop rms {_rms(s.get('teleop_rms_rad'))}, "
                      f"autonomous rms {_rms(s.get('autonomous_rms_rad'))}, {passive}", fontsize=9)
         ax = axes[1, col]
         signals = (("tau_h", "human τ_h", "tab:green"), ("tau_m", "master port τ_m", "tab:red"),

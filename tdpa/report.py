@@ -144,6 +144,62 @@ def teleop_sweep_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def baseline_table(rows: list[dict[str, Any]], scenario: str) -> str:
+    """A markdown table per network of a tele-operation sweep's baselines (tdpa/baselines.py), each cell the
+    range over the seeds; the free-motion torque variation is relative to computed torque's on the same
+    network. Then each baseline's autonomous RMS, max over min across the networks."""
+    def span(vals: list, fmt: str) -> str:
+        vals = [v for v in vals if v is not None]
+        if not vals:
+            return "—"
+        lo, hi = min(vals), max(vals)
+        return fmt.format(lo) if fmt.format(lo) == fmt.format(hi) else f"{fmt.format(lo)}–{fmt.format(hi)}"
+
+    head = ["baseline", "seeds", "stable, passive", "tele-op tracking RMS [rad]", "autonomous RMS [rad]",
+            "torque tracking RMS, tele-op / autonomous [N·m]", "force replay", "funnel violations",
+            "limited steps ±0.5 s of a switch", "free motion: limited", "free motion: torque variation / CT's",
+            "slave PC steps, tele-op / autonomous"]
+    lines: list[str] = []
+    networks = list(dict.fromkeys(r["network"] for r in rows))
+    for net in networks:
+        at = [r for r in rows if r["network"] == net]
+        groups = {b: [r for r in at if r["baseline"] == b] for b in dict.fromkeys(r["baseline"] for r in at)}
+        ct = [r["free_torque_tv_nm"] / r["free_steps"] for r in groups.get("computed-torque", []) if r["free_steps"]]
+        ct_tv = sum(ct) / len(ct) if ct else None
+        lines += [f"**{scenario}, network {net}**", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for b, rs in groups.items():
+            tv = [r["free_torque_tv_nm"] / r["free_steps"] / ct_tv if ct_tv and r["free_steps"] else None for r in rs]
+            ok = sum(bool(r["stable"]) for r in rs), sum(bool(r["passivity_ok"]) for r in rs)
+            lines.append("| " + " | ".join([
+                b, str(len(rs)), f"{ok[0]}/{len(rs)}, {ok[1]}/{len(rs)}",
+                span([r["teleop_tracking_rms_rad"] for r in rs], "{:.4f}"),
+                span([r["autonomous_rms_rad"] for r in rs], "{:.1e}"),
+                span([r["torque_tracking_teleop_nm"] for r in rs], "{:.2f}") + " / "
+                + span([r["torque_tracking_autonomous_nm"] for r in rs], "{:.2f}"),
+                span([r["force_replay_ratio"] for r in rs], "{:.3f}"),
+                span([r["funnel_violations"] for r in rs], "{:d}"),
+                span([r["switch_limited_steps_max"] for r in rs], "{:d}"),
+                span([100 * r["free_limited_frac"] if r["free_limited_frac"] is not None else None for r in rs],
+                     "{:.1f} %"),
+                span(tv, "{:.2f}"),
+                span([r["pc_slave_teleop"] for r in rs], "{:d}") + " / " + span([r["pc_slave_autonomous"] for r in rs],
+                                                                                  "{:d}")]) + " |")
+        lines.append("")
+    if len(networks) > 1:
+        spread = []
+        for b in dict.fromkeys(r["baseline"] for r in rows):
+            means = []
+            for net in networks:
+                auto = [r["autonomous_rms_rad"] for r in rows if r["network"] == net and r["baseline"] == b
+                        and r["autonomous_rms_rad"] is not None]
+                if auto:
+                    means.append(sum(auto) / len(auto))
+            if means and min(means) > 0:
+                spread.append(f"{b} {max(means) / min(means):.2f}")
+        lines.append("Autonomous RMS, max over min of its per-network means: " + ", ".join(spread))
+    return "\n".join(lines).rstrip()
+
+
 def run_report(out, run: dict[str, Any]) -> str:
     """The report of a ``tdpa run``: the run's merged figures and each node's loop and link."""
     import json

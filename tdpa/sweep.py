@@ -29,17 +29,21 @@ COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m
            "pc_robot_active_frac", "pc_cloud_active_frac", "torque_saturated_steps",
            "torque_rate_limited_steps", "velocity_limited_steps", "shortage_J", "energy_obs_min_J"]
 # a tele-operation run's row (tdpa/teleop_report.py): its switches, errors and PC activity per mode
-TELEOP_COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "stable", "passivity_ok", "diverged",
+TELEOP_COLUMNS = ["network", "rtt_ms", "baseline", "variant", "scheme", "seed", "stable", "passivity_ok", "diverged",
                   "requests", "slave_switches", "acks", "teleop_rms_rad", "teleop_tracking_rms_rad",
                   "autonomous_rms_rad", "master_follow_rms_rad", "switch_error_max_rad", "drift_after_rad",
                   "pc_master_teleop", "pc_master_autonomous", "pc_slave_teleop", "pc_slave_autonomous",
-                  "E_obs_min_J", "sim_time_s", "realtime_factor"]
+                  "torque_tracking_teleop_nm", "torque_tracking_autonomous_nm", "contact_force_teleop_N",
+                  "contact_force_autonomous_N", "force_replay_ratio", "funnel_violations", "funnel_resets",
+                  "torque_saturated_steps", "torque_rate_limited_steps", "switch_limited_steps_max",
+                  "free_steps", "free_limited_frac", "free_torque_tv_nm", "E_obs_min_J", "sim_time_s",
+                  "realtime_factor"]
 
 
 @dataclass(frozen=True)
 class RunSpec:
     """One run: ``rtt_ms`` [ms] or a delay ``preset`` (then rtt_ms is its nominal round trip);
-    ``scheme`` "" keeps the scenario's."""
+    ``scheme`` "" keeps the scenario's; ``baseline`` "" runs the scenario's own tracker (tdpa/baselines.py)."""
 
     scenario: str
     rtt_ms: float
@@ -48,6 +52,7 @@ class RunSpec:
     overrides: tuple[str, ...] = ()
     scheme: str = ""
     preset: str = ""
+    baseline: str = ""
 
     @property
     def network(self) -> str:
@@ -56,7 +61,8 @@ class RunSpec:
     @property
     def name(self) -> str:
         net = f"preset{self.preset}" if self.preset else f"rtt{self.rtt_ms:g}"
-        return f"{net}-{self.scheme + '-' if self.scheme else ''}{self.variant}-seed{self.seed}"
+        return (f"{net}-{self.baseline + '-' if self.baseline else ''}{self.scheme + '-' if self.scheme else ''}"
+                f"{self.variant}-seed{self.seed}")
 
 
 def preset_rtt_ms(preset: str) -> float:
@@ -101,7 +107,10 @@ def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
     """Simulate one run and return its sweep row (module level: it runs in worker processes)."""
     from tdpa.lockstep import simulate
 
-    base = (*spec.overrides, *([f"tdpa.scheme={spec.scheme}"] if spec.scheme else []))
+    from tdpa.baselines import baseline
+
+    own = baseline(spec.baseline).overrides if spec.baseline else ()
+    base = (*own, *spec.overrides, *([f"tdpa.scheme={spec.scheme}"] if spec.scheme else []))
     network = (preset_overrides(spec.scenario, spec.preset, base) if spec.preset
                else network_overrides(spec.scenario, spec.rtt_ms, base))
     sc = load_scenario(spec.scenario, variant=spec.variant, overrides=[*base, *network], seed=spec.seed)
@@ -118,20 +127,31 @@ def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
 
 
 def _teleop_row(s: dict[str, Any], spec: RunSpec, sc) -> dict[str, Any]:
-    modes, pc = s["modes"], s["pc_active_steps"]
+    modes, pc, robot = s["modes"], s["pc_active_steps"], s["robot"]
+    tracker, free = robot.get("tracker", {}), s["free_motion"]
+    limited = [n for n in s["switch_limited_steps"] if n is not None]
     row = {k: s.get(k) for k in TELEOP_COLUMNS}
-    row.update(network=spec.network, rtt_ms=spec.rtt_ms, variant=s["variant"], scheme=sc.tdpa.scheme, seed=spec.seed,
+    row.update(network=spec.network, rtt_ms=spec.rtt_ms, baseline=spec.baseline or sc.teleop.tracker.name,
+               variant=s["variant"], scheme=sc.tdpa.scheme, seed=spec.seed,
                requests=sum(m["t_req"] is not None for m in modes), slave_switches=sum(m["t_slave"] is not None
                                                                                      for m in modes),
                acks=sum(m["t_ack"] is not None for m in modes),
                drift_after_rad=float(np.nanmax(s["drift_after_rad"])) if s["drift_after_rad"] else None,
-               **{f"pc_{who}_{mode}": pc[who][mode] for who in ("master", "slave") for mode in ("teleop", "autonomous")})
+               **{f"pc_{who}_{mode}": pc[who][mode] for who in ("master", "slave") for mode in ("teleop", "autonomous")},
+               **{f"torque_tracking_{mode}_nm": s["torque_tracking_rms_nm"][mode] for mode in ("teleop", "autonomous")},
+               **{f"contact_force_{mode}_N": s["contact_force_mean_N"][mode] for mode in ("teleop", "autonomous")},
+               funnel_violations=tracker.get("funnel_violations"), funnel_resets=tracker.get("funnel_resets"),
+               torque_saturated_steps=robot["torque_saturated_steps"],
+               torque_rate_limited_steps=robot["torque_rate_limited_steps"],
+               switch_limited_steps_max=max(limited, default=None), free_steps=free["steps"],
+               free_limited_frac=free["limited_frac"], free_torque_tv_nm=free["torque_tv_nm"])
     return row
 
 
 def sweep(specs: list[RunSpec], *, jobs: int, runs_dir: Path | None = None,
           on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Run every spec on ``jobs`` processes; rows come back sorted by (rtt, network, scheme, variant, seed)."""
+    """Run every spec on ``jobs`` processes; rows come back sorted by (rtt, network, baseline, scheme, variant,
+    seed), the baselines and variants in the specs' order."""
     rows = []
     if jobs <= 1:
         for spec in specs:
@@ -146,8 +166,9 @@ def sweep(specs: list[RunSpec], *, jobs: int, runs_dir: Path | None = None,
                 if on_done:
                     on_done(rows[-1])
     order = {v: i for i, v in enumerate(dict.fromkeys(s.variant for s in specs))}  # a row's may be "custom"
-    return sorted(rows, key=lambda r: (r["rtt_ms"], r["network"], r["scheme"], order.get(r["variant"], len(order)),
-                                       r["seed"]))
+    first = {b: i for i, b in enumerate(dict.fromkeys(s.baseline for s in specs))}
+    return sorted(rows, key=lambda r: (r["rtt_ms"], r["network"], first.get(r.get("baseline", ""), 0), r["scheme"],
+                                       order.get(r["variant"], len(order)), r["seed"]))
 
 
 def write_rows(out: Path, rows: list[dict[str, Any]], meta: dict[str, Any]) -> list[Path]:

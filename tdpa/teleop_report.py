@@ -14,6 +14,13 @@ fields, as lockstep writes them and the merge of a real run's two logs gives the
 * ``drift_after_rad``: |q_m - q_s(t - T2)| when the operator asks to take over after an autonomous phase
   (at rest if the replay is done by then: the presets ask after it);
 * ``pc_active_steps``: the steps each port's PC cut a wave, per mode;
+* ``contact_force_mean_N``: per mode, the mean ``f_contact`` over the mode's contact window (its steps from its
+  first contact to its last), and ``force_replay_ratio``, the autonomous mean over the tele-operated one;
+* ``torque_tracking_rms_nm``: per mode, |tau_int - tau_goal| over its steps in contact (``tau_int`` nonzero)
+  with a goal: how closely the arm pushed what the coupling asked (tele-operation) or the recording holds;
+* ``free_motion``: over the steps with no contact in the last ``FREE_AFTER_S`` and a tracker on, their number,
+  the share the clamp or the rate limit acted in (``limited_frac``), and the applied torque's total variation
+  ``torque_tv_nm`` (the sum of |Δtau_applied| over joints and consecutive free steps);
 * ``passivity_ok``: ``E_obs`` never below ``-PASSIVITY_TOL_J``, checked at every step through both switches.
 """
 
@@ -27,6 +34,7 @@ from common.runtime.summary import PASSIVITY_TOL_J
 from common.wire.codec import REPLAY_STATES
 
 SWITCH_WINDOW_S = 0.5  # [s] after a switch in which its error is taken
+FREE_AFTER_S = 0.5  # [s] without contact after which a step counts as free motion
 _REPLAYING = REPLAY_STATES.index("replay")
 
 
@@ -42,6 +50,7 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
     pc = {"master": {"teleop": 0, "autonomous": 0}, "slave": {"teleop": 0, "autonomous": 0}}
     tracking = {"teleop": [0.0, 0]}
     e_min, e_last, n_rows = np.inf, np.nan, 0
+    contact = _Interaction()
     starts = [m["t_slave"] for m in modes if m["t_slave"] is not None]
     peaks = [0.0] * len(starts)
     limited: list[int | None] = [0] * len(starts)
@@ -76,6 +85,7 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
                 j = int(np.clip(np.searchsorted(t, t0), 1, len(t) - 1)) if len(t) > 1 else 0
                 j = j - 1 if len(t) > 1 and abs(t[j - 1] - t0) <= abs(t[j] - t0) else j  # the nearest row
                 drift[i] = float(follow[j])
+        contact.add(c)
         e = c["E_obs"][np.isfinite(c["E_obs"])]
         if e.size:
             e_min, e_last = min(e_min, float(e.min())), float(e[-1])
@@ -96,10 +106,66 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
         "master_follow_rms_rad": rms("follow"),
         "drift_after_rad": drift,
         "pc_active_steps": pc,
+        **contact.figures(),
         "E_obs_min_J": e_min if n_rows else None,
         "E_obs_final_J": e_last,
         "passivity_ok": bool(n_rows) and e_min >= -PASSIVITY_TOL_J,
     }
+
+
+class _Interaction:
+    """The contact and free-motion figures of the module docstring, a chunk of rows at a time."""
+
+    def __init__(self) -> None:
+        self.seen = {0: 0, 1: 0}  # steps of each mode so far
+        self.first: dict[int, int] = {}  # the index, in its mode's steps, of its first and last contact
+        self.last: dict[int, int] = {}
+        self.force = {0: 0.0, 1: 0.0}  # the sum of f_contact over each mode's steps [N]
+        self.tracking = {0: [0.0, 0], 1: [0.0, 0]}
+        self.free = [0, 0, 0.0]  # steps, limited steps, total variation [N·m]
+        self.last_contact_t = -np.inf
+        self.prev_tau: np.ndarray | None = None  # the last row's tau_applied if it was free
+
+    def add(self, c: dict[str, np.ndarray]) -> None:
+        t, f, mode = c["t"], c["f_contact"], c["mode_s"]
+        for m in (0, 1):
+            at = np.flatnonzero(mode == m)
+            touching = np.flatnonzero(f[at] > 0)
+            if touching.size:
+                self.first.setdefault(m, self.seen[m] + int(touching[0]))
+                self.last[m] = self.seen[m] + int(touching[-1])
+                self.force[m] += float(f[at].sum())
+            self.seen[m] += at.size
+            goal = c.get("tau_goal")
+            if goal is not None:
+                push = (mode == m) & (np.abs(c["tau_int"]).max(axis=1) > 0) & np.isfinite(goal[:, 0])
+                _add(self.tracking[m], _norm(c["tau_int"] - goal)[push])
+        touched = np.where(f > 0, t, -np.inf)
+        since = np.maximum.accumulate(np.maximum(touched, self.last_contact_t))  # the last contact up to each step
+        if t.size:
+            self.last_contact_t = float(since[-1])
+        free = (t - since >= FREE_AFTER_S) & np.isfinite(c["q_ref"][:, 0])
+        applied = c["tau_applied"]
+        self.free[0] += int(np.count_nonzero(free))
+        self.free[1] += int(np.count_nonzero(free & (applied != c["tau_r"]).any(axis=1)))
+        prev = np.concatenate([[self.prev_tau is not None], free[:-1]]) if t.size else free
+        before = np.vstack([self.prev_tau if self.prev_tau is not None else applied[:1], applied[:-1]])
+        step = free & prev
+        self.free[2] += float(np.abs(applied[step] - before[step]).sum())
+        if t.size:
+            self.prev_tau = applied[-1].copy() if free[-1] else None
+
+    def figures(self) -> dict[str, Any]:
+        names = {0: "teleop", 1: "autonomous"}
+        mean = {names[m]: self.force[m] / (self.last[m] - self.first[m] + 1) if m in self.first else None
+                for m in (0, 1)}
+        tele, auto = mean["teleop"], mean["autonomous"]
+        return {"contact_force_mean_N": mean,
+                "force_replay_ratio": auto / tele if tele and auto is not None else None,
+                "torque_tracking_rms_nm": {names[m]: float(np.sqrt(s / k)) if k else None
+                                           for m, (s, k) in self.tracking.items()},
+                "free_motion": {"steps": self.free[0], "limited_frac": self.free[1] / self.free[0] if self.free[0]
+                                else None, "torque_tv_nm": self.free[2]}}
 
 
 def _add(acc: list, values: np.ndarray) -> None:

@@ -61,6 +61,7 @@ def test_the_control_bench_times_each_tracker_and_observer_of_both_arms(tmp_path
     data = json.loads((tmp_path / "control.json").read_text(encoding="utf-8"))
     assert set(data["arms"]) == {"planar-teleop", "fr3-teleop"}
     for arm in data["arms"].values():
-        assert set(arm) == {"tracker computed_torque", "tracker nftsm", "slave observer (rbd)", "master observer (rbd)"}
+        assert set(arm) == {"tracker computed_torque", "tracker nftsm", "slave observer (rbd)", "master observer (rbd)",
+                            "master law nftsm"}
         assert all(case["us_median"] > 0 and case["ref_units_median"] > 0 for case in arm.values())
     assert report.endswith(f"wrote {tmp_path / 'control.json'}")

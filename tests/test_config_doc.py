@@ -67,7 +67,8 @@ def test_every_key_of_every_table_is_documented() -> None:
                         "## `[teleop.tracker.nftsm.ppc]`",
                         "## `[teleop.human]`",
                         "## `[[teleop.human.script]]`", "## `[teleop.master_observer]`",
-                        '## `[teleop.master_observer]` with `name = "disturbance"`', "## `[excitation]`",
+                        '## `[teleop.master_observer]` with `name = "disturbance"`', "## `[teleop.master_nftsm]`",
+                        "## `[teleop.master_nftsm.ppc]`", "## `[excitation]`",
                         "## `[observer]`", '## `[observer]` with `name = "disturbance"`']
 
 

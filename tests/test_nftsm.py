@@ -53,6 +53,29 @@ def test_a_target_step_reaches_the_varpi_ball_within_the_bound_and_then_keeps_co
     assert math.isinf(_nftsm(c2=(0.0,)).sliding_time_bound_s(1.0))  # no terminal reaching term: no bound
 
 
+def test_the_boundary_layer_stops_the_terminal_term_chattering_at_rest() -> None:
+    """After a step, held at the target: without the layer, sig(s)^δ₂'s infinite slope at s = 0 makes the
+    discrete loop limit-cycle about s = 0 and the torque flips each step; with it the torque settles. Both
+    hold the target as closely."""
+    def settled(phi: float) -> tuple[float, float]:
+        arm = CoupledArm()
+        tracker = _nftsm(arm, boundary=phi)
+        q, dq = np.zeros(2), np.zeros(2)
+        target = Demand.of_positions(np.full(2, 0.05), np.zeros(2), np.zeros(2))
+        taus = []
+        for _ in range(3000):
+            taus.append(tracker.compute(q, dq, target))
+            dq = arm.step(dq, taus[-1], TS)
+            q = q + TS * dq
+        return float(np.abs(np.diff(taus[2000:], axis=0)).sum()), float(np.abs(q - 0.05).max())
+
+    (chatter, err_none), (calm, err_layer) = settled(0.0), settled(0.01)
+    assert chatter > 100.0 and calm < 1e-2, (chatter, calm)  # [N·m] over the last second
+    assert max(err_none, err_layer) < 1e-4
+    with pytest.raises(ConfigError, match="boundary"):
+        NftsmConfig(boundary=-0.1)
+
+
 def test_the_reference_velocity_stays_within_the_joints_speed_limits() -> None:
     tracker = _nftsm(limits=0.2)
     far = Demand.of_positions(np.array([1.0, -1.0]), np.zeros(2), np.zeros(2))

@@ -67,3 +67,21 @@ def test_sweep_and_plot_reject_bad_input(runner, tmp_path) -> None:
     assert res.exit_code == 2 and "unknown key 'tdpa.nope'" in res.output
     res = runner.invoke(main, ["plot", str(tmp_path)])
     assert res.exit_code == 2 and "not a run folder" in res.output and "Traceback" not in res.output
+
+
+def test_a_teleop_sweep_runs_each_baseline_on_the_same_seeds_and_tables_them(runner, tmp_path) -> None:
+    short = ["--set", "scenario.duration_s=4.5", "--set", 'teleop.switch=[{t = 3.2, mode = "autonomous"}]']
+    res = runner.invoke(main, ["sweep", "planar-teleop", "--presets", "100±50ms", "--variants", "modified",
+                               "--baselines", "nftsm,position-replay", "--jobs", "2", "--out", str(tmp_path), *short])
+    assert res.exit_code == 0, res.output
+    rows = json.loads((tmp_path / "sweep.json").read_text())["rows"]
+    assert [(r["baseline"], r["seed"]) for r in rows] == [("nftsm", 0), ("position-replay", 0)]
+    nftsm, replay = rows
+    assert nftsm["funnel_violations"] is not None and replay["funnel_violations"] is None  # only the NFTSM has one
+    assert nftsm["free_steps"] > 0 and nftsm["free_torque_tv_nm"] > 0.0
+    table = (tmp_path / "baselines.md").read_text()
+    assert "| nftsm | 1 | 1/1, 1/1 |" in table and "| position-replay | 1 | 1/1, 1/1 |" in table
+    res = runner.invoke(main, ["sweep", "fr3-circle", "--rtt-ms", "0", "--baselines", "nftsm"])
+    assert res.exit_code == 2 and "fr3-circle has no [teleop]" in res.output and "Traceback" not in res.output
+    res = runner.invoke(main, ["sweep", "planar-teleop", "--rtt-ms", "0", "--baselines", "pd"])
+    assert res.exit_code == 2 and "'pd' is not a baseline: one of nftsm, computed-torque" in res.output

@@ -69,6 +69,17 @@ def test_the_replay_starts_where_the_slave_is_and_leaves_no_drift(short) -> None
     assert dist.max() < 5e-3
 
 
+def test_the_paper_master_law_follows_the_replaying_slave_in_the_spring_s_place(short, tmp_path) -> None:
+    """teleop.master_law = "nftsm": in autonomous mode the master's NFTSM tracks the received slave position
+    (and its velocity from the slave's stamps) instead of the position channel's spring; the channel stays
+    passive through both switches, and the master follows the replay more closely than the spring does."""
+    law = simulate(load_scenario("planar-teleop", overrides=[*SHORT, "teleop.master_law=nftsm"]), out_dir=tmp_path).summary
+    assert law["stable"] and law["passivity_ok"] and all(m["t_ack"] is not None for m in law["modes"])
+    assert law["master_follow_rms_rad"] < short.summary["master_follow_rms_rad"]
+    with pytest.raises(ConfigError, match="master_law = 'pd' is not valid; choose one of: impedance, nftsm"):
+        load_scenario("planar-teleop", overrides=["teleop.master_law=pd"])
+
+
 def test_the_human_lets_go_at_the_request_and_grasps_at_the_ack(short) -> None:
     log, s = short.arrays, short.summary
     t = log["t"]
@@ -149,7 +160,8 @@ def test_the_steps_limited_around_a_switch_are_counted_within_half_a_second_eith
     applied[[400, 800, 1499, 2900], 0] = 0.5  # clamped at 0.4, 0.8, 1.499 and 2.9 s
     rows = {"t": t, "q_r": zero, "q_ref": zero, "mode_s": (t >= 1.0).astype(float), "q_mr": zero,
             "replay": np.zeros(n), "q_m": zero, "q_sr": zero, "mode_m": np.zeros(n), "alpha_m": np.zeros(n),
-            "alpha_s": np.zeros(n), "E_obs": np.zeros(n), "tau_r": cmd, "tau_applied": applied}
+            "alpha_s": np.zeros(n), "E_obs": np.zeros(n), "tau_r": cmd, "tau_applied": applied,
+            "f_contact": np.zeros(n), "tau_int": zero, "tau_goal": nan}
     figures = {}
     for t_slave in (2.2, 1.0, 0.3):  # [1.7, 2.7): none; [0.5, 1.5): 0.8 and 1.499 s; [-0.2, 0.8): 0.4 s
         modes = [{"mode": "autonomous", "epoch": 1, "t_req": t_slave, "t_slave": t_slave, "t_ack": t_slave,
@@ -157,3 +169,37 @@ def test_the_steps_limited_around_a_switch_are_counted_within_half_a_second_eith
         figures[t_slave] = teleop_figures([rows], modes, ts)["switch_limited_steps"]
     assert figures == {2.2: [0], 1.0: [2], 0.3: [1]}
     assert teleop_figures([{**rows, "tau_applied": nan}], modes, ts)["switch_limited_steps"] == [None]
+
+
+def test_contact_force_torque_tracking_and_free_motion_are_taken_per_mode_across_chunks() -> None:
+    from tdpa.teleop_report import teleop_figures
+
+    n, ts = 4000, 1e-3
+    t = np.arange(n) * ts
+    zero = np.zeros((n, 2))
+    mode = (t >= 2.0).astype(float)
+    f = np.zeros(n)
+    f[1000:1100:2] = 10.0  # tele-op: a tapping contact, on every other step of 1.000-1.098 s: 5 N over its window
+    f[3000:3099] = 4.0  # autonomous: steady, 4 N
+    tau_int, goal = zero.copy(), np.full((n, 2), np.nan)
+    tau_int[f > 0] = [1.0, 0.0]
+    goal[:] = [1.5, 0.0]  # the push asked: 0.5 N·m off wherever the arm pushes
+    applied = np.zeros((n, 2))
+    applied[::2, 1] = 0.1  # a torque alternating by 0.1 N·m each step
+    applied[600] = [5.0, 0.0]  # and one step the clamp cut
+    cmd = applied.copy()
+    cmd[600] = [9.0, 0.0]
+    rows = {"t": t, "q_r": zero, "q_ref": zero, "mode_s": mode, "q_mr": zero, "replay": np.zeros(n), "q_m": zero,
+            "q_sr": zero, "mode_m": mode, "alpha_m": np.zeros(n), "alpha_s": np.zeros(n), "E_obs": np.zeros(n),
+            "tau_r": cmd, "tau_applied": applied, "f_contact": f, "tau_int": tau_int, "tau_goal": goal}
+    chunks = [{k: v[:1050] for k, v in rows.items()}, {k: v[1050:] for k, v in rows.items()}]
+    got = teleop_figures(chunks, [], ts)
+    assert got["contact_force_mean_N"] == {"teleop": pytest.approx(500.0 / 99), "autonomous": pytest.approx(4.0)}
+    assert got["force_replay_ratio"] == pytest.approx(4.0 / (500.0 / 99))
+    assert got["torque_tracking_rms_nm"] == {"teleop": pytest.approx(0.5), "autonomous": pytest.approx(0.5)}
+    # free: from 0.5 s after each contact (and from the start, none before): [0, 1.0), [1.598, 3.0), [3.598, 4.0)
+    free = (t < 1.0) | ((t >= 1.598 - 1e-9) & (t < 3.0)) | (t >= 3.598 - 1e-9)
+    assert got["free_motion"]["steps"] == np.count_nonzero(free)
+    assert got["free_motion"]["limited_frac"] == pytest.approx(1 / np.count_nonzero(free))
+    pairs = free[1:] & free[:-1]
+    assert got["free_motion"]["torque_tv_nm"] == pytest.approx(np.abs(np.diff(applied, axis=0))[pairs].sum())

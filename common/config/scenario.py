@@ -215,10 +215,25 @@ class Scenario:
         context = TrackerContext(model, self.tracker_arm(), self.scenario.ts_s, limits)
         return TRACKERS[self.teleop.tracker.name].build(self.teleop.tracker.params, context)
 
-    def tracker_arm(self) -> Arm:
-        """The arm the slave's tracker runs on: the robot's MJCF and the tracker's fuzzy model file, if it names one."""
-        name = getattr(self.teleop.tracker.params, "fuzzy_model", "")
-        return Arm(self.model_path(), self._resolve(name, "teleop.tracker.fuzzy_model") if name else None)
+    def tracker_arm(self, master: bool = False) -> Arm:
+        """The arm the slave's tracker (with ``master``, the master law's NFTSM) runs on: its MJCF and the
+        tracker's fuzzy model file, if it names one."""
+        if master:
+            name, mjcf, key = self.teleop.master_nftsm.fuzzy_model, self.master_path(), "teleop.master_nftsm"
+        else:
+            name, mjcf = getattr(self.teleop.tracker.params, "fuzzy_model", ""), self.model_path()
+            key = "teleop.tracker"
+        return Arm(mjcf, self._resolve(name, f"{key}.fuzzy_model") if name else None)
+
+    def build_master_tracker(self, model: Any) -> Any:
+        """The master law's NFTSM ([teleop.master_nftsm]) for the master's dynamic model, or None under
+        ``teleop.master_law = "impedance"``."""
+        from common.control.tracker import TRACKERS, TrackerContext
+
+        if self.teleop.master_law == "impedance":
+            return None
+        context = TrackerContext(model, self.tracker_arm(master=True), self.scenario.ts_s, np.full(model.n, np.inf))
+        return TRACKERS["nftsm"].build(self.teleop.master_nftsm, context)
 
     def check_models(self) -> None:
         """A ConfigError now, not at 1 kHz: an observer's or the tracker's fuzzy model is another arm's (or no model
@@ -228,6 +243,8 @@ class Scenario:
             arms.append(self.observer_arm(master=True))
         if self.teleop.enabled or self.excitation.control == "tracker":
             arms.append(self.tracker_arm())
+        if self.teleop.enabled and self.teleop.master_law == "nftsm":
+            arms.append(self.tracker_arm(master=True))
         if self.teleop.enabled:
             ppc = getattr(self.teleop.tracker.params, "ppc", None)
             if ppc is not None and ppc.enabled and self.observer.name == "none":

@@ -15,6 +15,7 @@ from common.config.fields import choice, doc, one_of, per_joint, positive
 from common.config.human import HumanConfig
 from common.config.observer import ObserverSection
 from common.control.mode import LinkLossPolicy, Mode
+from common.control.nftsm import NftsmConfig
 from common.control.tracker import TRACKERS
 from common.errors import ConfigError
 
@@ -22,6 +23,7 @@ CHANNELS: tuple[str, ...] = ("wave", "raw-positions")
 POSITION_CHANNELS: tuple[str, ...] = ("role", "both", "off")
 REPLAY_STARTS: tuple[str, ...] = ("approach", "blend", "nearest")
 REPLAY_TORQUES: tuple[str, ...] = ("none", "feedforward")
+MASTER_LAWS: tuple[str, ...] = ("impedance", "nftsm")
 MODES: tuple[str, ...] = tuple(m.value for m in Mode)
 
 
@@ -125,6 +127,14 @@ class TeleopSection:
         "—", "a table", "The simulated human at the master (below)."))
     master_observer: ObserverSection = field(default_factory=ObserverSection, metadata=doc(
         "—", "a table", "The master's torque observer, of the human's torque (as [observer])."))
+    master_law: str = field(default="impedance", metadata=doc(
+        "—", one_of(MASTER_LAWS), '"impedance": the master is its wave port, and in autonomous mode the position '
+        'channel\'s spring pulls it after the slave; "nftsm": in autonomous mode the paper\'s master law (56), '
+        "the NFTSM of [teleop.master_nftsm] on the master's model, tracks the slave's received position in the "
+        "spring's place (the port stays); in tele-operation the master is its port either way."))
+    master_nftsm: NftsmConfig = field(default_factory=NftsmConfig, metadata=doc(
+        "—", "a table", 'The master law\'s NFTSM (as [teleop.tracker.nftsm]; c5-c8 act, autonomous mode), when '
+        'master_law = "nftsm".'))
 
     def __post_init__(self) -> None:
         choice(self.channel, CHANNELS, "channel")
@@ -132,6 +142,7 @@ class TeleopSection:
         choice(self.on_link_loss, tuple(p.value for p in LinkLossPolicy), "on_link_loss")
         choice(self.replay_start, REPLAY_STARTS, "replay_start")
         choice(self.replay_torque, REPLAY_TORQUES, "replay_torque")
+        choice(self.master_law, MASTER_LAWS, "master_law")
         for key in ("k_m", "k_s", "channel_ramp_s", "replay_smooth_s"):
             positive(getattr(self, key), key, allow_zero=True)
         for key in ("replay_approach_s", "replay_blend_s"):

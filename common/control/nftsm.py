@@ -9,7 +9,7 @@ Per joint, with the target x* (the proxy in tele-operation, the replay in autono
     q̈_r = ẍ* - (α₁ γ₁ |r|^(γ₁-1) + α₂ γ₂ |r|^(γ₂-1)) ∘ ṙ
     τ = M q̈_r + C q̇_r + D q + E - sat(τ̂_ext) - c₁ sig(s)^δ₁ - c₂ sig(s)^δ₂ - c₃ s + c₄ ϵ  [- ς s + θ̂]
 
-``sig(x)^a = sign(x) |x|^a``. The model feedforward ``M q̈_r + C q̇_r + D q + E`` is the rigid-body model's or
+``sig(x)^a = sign(x) |x|^a``; within the boundary layer |s| < φ the terminal term c₂ sig(s)^δ₂ is linear. The model feedforward ``M q̈_r + C q̇_r + D q + E`` is the rigid-body model's or
 the crisp fuzzy model's (common/control/dynamics.py: ``Dynamics.feedforward``); ``sat(τ̂_ext)`` is the
 observer's estimate with its cap (its ``comp_limit_nm``); ϵ is the torque-tracking term of the funnel
 (common/control/ppc.py) on ``ℇ = push_goal - push_hat``, while the arm touches its environment (its estimated
@@ -29,7 +29,10 @@ Where this differs from the printed equations, and why:
 * (43)'s ``e_ref = q_ref - q_s`` makes the autonomous law positive feedback; both modes here use
   ``r = q - x*``, one surface;
 * the compensation is capped: against a rigid wall, compensation plus a persistent position error is integral
-  action through the observer and winds up to the torque limit.
+  action through the observer and winds up to the torque limit;
+* the terminal term has a boundary layer: sig(s)^δ₂'s slope is infinite at s = 0, so in discrete time s
+  limit-cycles about 0 and the torque chatters (measured on ``planar-teleop``: a total variation in free motion
+  210 times computed torque's).
 
 The reaching time to s = 0 and the sliding time to the ϖ-ball are bounded by :meth:`Nftsm.sliding_time_bound_s`
 (the paper's (67)–(68), with the factor of Lemma 1 it drops). Inside the ϖ-ball both exponents exceed 1, so
@@ -72,6 +75,9 @@ class NftsmConfig(ModelKeys):
     varpi_4: float = field(default=5.0, metadata=doc("—", "1 < ϖ₃ < ϖ₄", "γ₂'s largest value, at the target."))
     delta1: float = field(default=1.8, metadata=doc("—", "> 1, finite", "δ₁, the reaching law's fast exponent."))
     delta2: float = field(default=0.2, metadata=doc("—", "in (0, 1)", "δ₂, the reaching law's terminal exponent."))
+    boundary: float = field(default=0.01, metadata=doc(
+        "rad/s", ">= 0, finite (0: none)", "φ, the terminal term's boundary layer: within |s| < φ, c₂ sig(s)^δ₂ is "
+        "the line c₂ φ^(δ₂-1) s, whose slope is finite (sig(s)^δ₂'s is infinite at 0 and chatters at 1 kHz)."))
     c1: tuple[float, ...] = field(default=(1.0,), metadata=doc(
         "N·m/(rad/s)^δ₁", "each >= 0, finite", "Tele-operation: the reaching law's fast gain."))
     c2: tuple[float, ...] = field(default=(1.0,), metadata=doc(
@@ -117,6 +123,7 @@ class NftsmConfig(ModelKeys):
                               f"{self.varpi_1}, {self.varpi_2}, {self.varpi_3}, {self.varpi_4}")
         if not (self.delta1 > 1.0 and math.isfinite(self.delta1) and 0.0 < self.delta2 < 1.0):
             raise ConfigError(f"delta1 = {self.delta1} must be > 1 and delta2 = {self.delta2} in (0, 1)")
+        positive(self.boundary, "boundary", allow_zero=True)
         positive(self.adapt_rate, "adapt_rate")
         positive(self.adapt_leak, "adapt_leak", allow_zero=True)
         positive(self.adapt_damping, "adapt_damping", allow_zero=True)
@@ -125,6 +132,14 @@ class NftsmConfig(ModelKeys):
 def sig(x: np.ndarray, a: np.ndarray | float) -> np.ndarray:
     """``sign(x) |x|^a``, elementwise."""
     return np.sign(x) * np.abs(x) ** a
+
+
+def terminal(s: np.ndarray, a: float, phi: float) -> np.ndarray:
+    """``sig(s)^a`` for 0 < a < 1 outside the boundary layer |s| < ``phi``, the line through 0 and its value at
+    the layer's edge inside it (``phi`` 0: sig(s)^a everywhere); shape of s."""
+    if phi <= 0.0:
+        return sig(s, a)
+    return np.where(np.abs(s) >= phi, sig(s, a), s * phi ** (a - 1.0))
 
 
 def gamma2(r: np.ndarray, cfg: NftsmConfig) -> np.ndarray:
@@ -183,7 +198,7 @@ class Nftsm:
         self.r, self.s = r, s
         c1, c2, c3, c4 = self.gains[d.autonomous]
         tau = self.dynamics.feedforward(q, dq, ddq, dq_r, ddq_r)
-        tau = tau - c1 * sig(s, cfg.delta1) - c2 * sig(s, cfg.delta2) - c3 * s
+        tau = tau - c1 * sig(s, cfg.delta1) - c2 * terminal(s, cfg.delta2, cfg.boundary) - c3 * s
         if cfg.compensate:
             tau = tau - d.comp
         touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)  # NaN (no observer): False

@@ -93,6 +93,7 @@ class SlaveRecord(NamedTuple):
     q_ref: Joints  # the tracker's target [rad]: the proxy, or the replay; NaN while the joints are damped
     q_mr: Joints  # the master's position as last received [rad]
     tau_int: Joints  # the interaction torque the arm applies to its environment [N·m]
+    tau_goal: Joints  # the push the tracker is asked for [N·m]: the coupling's pull, or the recording's; NaN if none
     mode_s: float  # the slave's mode: 0 teleop, 1 autonomous
     replay: float  # the replay's state (common.wire.codec.REPLAY_STATES)
     w_s: float  # the slave's position-channel weight [0, 1]
