@@ -157,8 +157,8 @@ def baseline_table(rows: list[dict[str, Any]], scenario: str) -> str:
 
     head = ["baseline", "seeds", "stable, passive", "tele-op tracking RMS [rad]", "autonomous RMS [rad]",
             "torque tracking RMS, tele-op / autonomous [N·m]", "force replay", "funnel violations",
-            "limited steps ±0.5 s of a switch", "free motion: limited", "free motion: torque variation / CT's",
-            "slave PC steps, tele-op / autonomous"]
+            "saturated steps", "limited steps ±0.5 s of a switch", "free motion: limited",
+            "free motion: torque variation / CT's", "slave PC steps, tele-op / autonomous"]
     lines: list[str] = []
     networks = list(dict.fromkeys(r["network"] for r in rows))
     for net in networks:
@@ -178,6 +178,7 @@ def baseline_table(rows: list[dict[str, Any]], scenario: str) -> str:
                 + span([r["torque_tracking_autonomous_nm"] for r in rs], "{:.2f}"),
                 span([r["force_replay_ratio"] for r in rs], "{:.3f}"),
                 span([r["funnel_violations"] for r in rs], "{:d}"),
+                span([r["torque_saturated_steps"] for r in rs], "{:d}"),
                 span([r["switch_limited_steps_max"] for r in rs], "{:d}"),
                 span([100 * r["free_limited_frac"] if r["free_limited_frac"] is not None else None for r in rs],
                      "{:.1f} %"),

@@ -76,6 +76,19 @@ def test_the_boundary_layer_stops_the_terminal_term_chattering_at_rest() -> None
         NftsmConfig(boundary=-0.1)
 
 
+def test_the_funnel_restarts_when_the_push_asked_starts_or_ends_while_the_arm_touches() -> None:
+    """A replayed lift-off with the arm still on the surface (the recording's push goes to 0, the estimate stays)
+    is a contact event as an onset is: the funnel starts again around the new error, once per event."""
+    tracker = _nftsm(ppc=PpcConfig(enabled=True))
+    touching = np.array([3.0, 0.0])  # the estimated push: in contact throughout
+    resets = []
+    for goal in ([3.0, 0.0],) * 5 + ([0.0, 0.0],) * 5 + ([3.0, 0.0],) * 5:
+        tracker.compute(np.zeros(2), np.zeros(2), Demand(np.zeros(2), np.zeros(2), np.zeros(2), True,
+                                                         np.array(goal), touching, np.zeros(2)))
+        resets.append(tracker.funnel.resets)
+    assert resets == [1] * 5 + [2] * 5 + [3] * 5  # the onset, the goal's end, its start again
+
+
 def test_the_reference_velocity_stays_within_the_joints_speed_limits() -> None:
     tracker = _nftsm(limits=0.2)
     far = Demand.of_positions(np.array([1.0, -1.0]), np.zeros(2), np.zeros(2))

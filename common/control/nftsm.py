@@ -9,7 +9,8 @@ Per joint, with the target x* (the proxy in tele-operation, the replay in autono
     q̈_r = ẍ* - (α₁ γ₁ |r|^(γ₁-1) + α₂ γ₂ |r|^(γ₂-1)) ∘ ṙ
     τ = M q̈_r + C q̇_r + D q + E - sat(τ̂_ext) - c₁ sig(s)^δ₁ - c₂ sig(s)^δ₂ - c₃ s + c₄ ϵ  [- ς s + θ̂]
 
-``sig(x)^a = sign(x) |x|^a``; within the boundary layer |s| < φ the terminal term c₂ sig(s)^δ₂ is linear. The model feedforward ``M q̈_r + C q̇_r + D q + E`` is the rigid-body model's or
+``sig(x)^a = sign(x) |x|^a``; within the boundary layer |s| < φ the terminal term c₂ sig(s)^δ₂ is linear.
+The model feedforward ``M q̈_r + C q̇_r + D q + E`` is the rigid-body model's or
 the crisp fuzzy model's (common/control/dynamics.py: ``Dynamics.feedforward``); ``sat(τ̂_ext)`` is the
 observer's estimate with its cap (its ``comp_limit_nm``); ϵ is the torque-tracking term of the funnel
 (common/control/ppc.py) on ``ℇ = push_goal - push_hat``, while the arm touches its environment (its estimated
@@ -175,6 +176,7 @@ class Nftsm:
         self._dq: np.ndarray | None = None
         self._autonomous: bool | None = None
         self._touching = False
+        self._asked = False  # the push asked was a contact's last step
         self.s = np.zeros(self.n)
         self.r = np.zeros(self.n)
 
@@ -204,11 +206,13 @@ class Nftsm:
         touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)  # NaN (no observer): False
         if cfg.ppc.enabled and np.isfinite(d.push_goal).all():
             goal = self.funnel.goal(d.push_goal)  # lagged as the estimate is, in contact or not
+            asked = bool(np.abs(d.push_goal).max() > cfg.ppc.contact_nm)
             if touching:
                 err = goal - d.push_hat
-                if not self._touching or d.autonomous != self._autonomous:
-                    self.funnel.reset(err)  # at contact onset and at each switch in contact
+                if not self._touching or d.autonomous != self._autonomous or asked != self._asked:
+                    self.funnel.reset(err)  # at a contact onset, the arm's or the goal's, its end, and a switch
                 tau = tau + c4 * self.funnel.step(err)
+            self._asked = asked
         self._touching = touching
         self._autonomous = d.autonomous
         if cfg.adaptive:

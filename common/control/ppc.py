@@ -12,10 +12,12 @@ silent or ill-posed:
   torque [N·m] whatever the units, and its gain on small errors still grows as the funnel narrows;
 * in discrete time ℇ can leave the funnel within a step (contact onset, a sharp delay), where the tangent
   would flip sign; ``|ξ / p|`` is clamped to ``clamp`` and each step it acts on is counted as a violation;
-* the funnel acts in contact only, and is reset (t = 0, ``ϰ0`` at least ``|ℇ| / (p · reset_margin)``) at
-  contact onset and at each mode switch in contact, which the caller signals (common/control/nftsm.py): a
-  funnel that had narrowed in free motion would otherwise be violated by the first contact. The paper's asymmetric bound ``h`` of (47) cannot be expressed with its symmetric (50),
-  so we leave it out.
+* the funnel acts in contact only, and is reset (t = 0, ``ϰ0`` at least ``|ℇ| / (p · reset_margin)``) at each
+  contact event and at each mode switch in contact, which the caller signals (common/control/nftsm.py): the
+  arm's contact onset (a funnel that had narrowed in free motion would otherwise be violated by the first
+  contact), and the goal's own contact starting or ending while the arm touches (a replayed lift-off with the
+  arm still on the surface asks for a push of 0 at once). The paper's asymmetric bound ``h`` of (47) cannot be
+  expressed with its symmetric (50), so we leave it out.
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ class PpcConfig:
         "estimate it is compared with see a torque alike (0: none)."))
     contact_nm: float = field(default=0.5, metadata=doc(
         "N·m", "> 0, finite", "Contact: the estimated push's largest joint above this. The funnel acts only then, "
-        "and is reset at its onset."))
+        "and is reset at its onset, and when the push asked crosses this too."))
 
     def __post_init__(self) -> None:
         for key in ("kappa0_nm", "kappa_inf_nm", "rate_1_s", "p", "contact_nm"):
