@@ -212,9 +212,9 @@ Examples:
   tdpa sweep fr3-circle --rtt-ms 0,20,40,60,80,100,120,140,160,180,200,220,240 \\
       --variants no-tdpa,baseline,modified --seeds 3 --jobs 2 --out runs/sweep
   tdpa sweep planar-fig5 --rtt-ms 0,100,200 --variants baseline,modified --set tdpa.energy.eta=0.5
-  tdpa sweep fr3-circle --rtt-ms 80,160 --presets 100±50ms,200±100ms,sharp-1500±1100ms \
+  tdpa sweep fr3-circle --rtt-ms 80,160 --presets 100±50ms,200±100ms,sharp-1500±1100ms \\
       --schemes energy,wave --seeds 3
-  tdpa sweep planar-teleop-wall --presets 200±100ms --variants modified --seeds 3 \
+  tdpa sweep planar-teleop-wall --presets 200±100ms --variants modified --seeds 3 \\
       --baselines nftsm,computed-torque,position-replay,raw-positions --keep-logs""")
 @click.argument("scenario")
 @click.option("--rtt-ms", "rtts", default="", callback=_floats_or_none,
