@@ -32,7 +32,7 @@ position-position bilateral coupling, the same spring and damping the wave syste
 from __future__ import annotations
 
 from enum import Enum, StrEnum
-from typing import Any, Iterable, NamedTuple
+from typing import Iterable, NamedTuple
 
 import numpy as np
 
@@ -43,6 +43,7 @@ from common.control.trajectory import Ramp
 from common.control.mode import MODE_CODE, MODES_BY_CODE, Mode, ModeRequester, OperatorSwitch
 from common.control.tracker import Demand, Tracker
 from common.errors import ConfigError, RemoteError
+from common.physics.pinocchio_model import PinocchioModel
 from common.runtime.records import MasterRecord
 from common.state_machine import StateMachine
 from common.wire.codec import MAX_DOF, OperatorPacket, SlavePacket, encode, max_payload
@@ -126,10 +127,9 @@ class OperatorCore:
         self._silent = np.zeros(n_dof)
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario, n_dof: int, security: Security, session: int,
-                      model: Any = None) -> "OperatorCore":
-        """The operator station of ``scenario`` for a master of ``n_dof`` joints (the slave's count); ``model``: the
-        master's dynamic model (common.physics.pinocchio_model.PinocchioModel), which the master law needs."""
+    def from_scenario(cls, scenario: Scenario, n_dof: int, security: Security, session: int) -> "OperatorCore":
+        """The operator station of ``scenario`` for a master of ``n_dof`` joints (the slave's count), with the
+        master law's NFTSM on Pinocchio's model of the master under ``teleop.master_law = "nftsm"``."""
         t, tp = scenario.teleop, scenario.tdpa
         own = dict(tp.params)["wave"]
         ts = scenario.scenario.ts_s
@@ -140,7 +140,8 @@ class OperatorCore:
                    security=security, session=session, config=SharedConfig.of(scenario, n_dof).digest(), teleop=t,
                    damping=t.per_joint("master_damping_nms", n_dof), safe_after=scenario.robot.safe_after_cycles,
                    raw=t.channel == "raw-positions",
-                   tracker=scenario.build_master_tracker(model) if model is not None else None)
+                   tracker=scenario.build_master_tracker(PinocchioModel(scenario.master_path(), scenario.robot.site))
+                   if t.master_law != "impedance" else None)
 
     @property
     def state(self) -> OperatorState:

@@ -14,7 +14,6 @@ from common.config.scenario import Scenario
 from common.control.mode import Mode
 from common.errors import ConfigError
 from common.physics.mujoco_plant import MujocoPlant
-from common.physics.pinocchio_model import PinocchioModel
 from common.runtime.records import MasterRecord
 from common.wire.envelope import Security
 from operator_node.core import OperatorCore
@@ -42,8 +41,7 @@ class OperatorStation:
         if n_dof is not None and self.plant.n != n_dof:
             raise ConfigError(f"teleop.master_model has {self.plant.n} joints, the slave {n_dof}")
         n_dof = self.plant.n
-        model = PinocchioModel(scenario.master_path(), scenario.robot.site) if t.master_law != "impedance" else None
-        self.core = OperatorCore.from_scenario(scenario, n_dof, security, session, model)
+        self.core = OperatorCore.from_scenario(scenario, n_dof, security, session)
         self.human = Human(t.human, n_dof, scenario.scenario.ts_s)
         self.observer = t.master_observer.build(scenario.observer_arm(master=True), scenario.scenario.ts_s)
         self.pending = list(t.switch)  # the scripted requests still to make

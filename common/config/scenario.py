@@ -226,12 +226,10 @@ class Scenario:
         return Arm(mjcf, self._resolve(name, f"{key}.fuzzy_model") if name else None)
 
     def build_master_tracker(self, model: Any) -> Any:
-        """The master law's NFTSM ([teleop.master_nftsm]) for the master's dynamic model, or None under
-        ``teleop.master_law = "impedance"``."""
+        """The master law's NFTSM ([teleop.master_nftsm]) for the master's dynamic model
+        (common.physics.pinocchio_model.PinocchioModel)."""
         from common.control.tracker import TRACKERS, TrackerContext
 
-        if self.teleop.master_law == "impedance":
-            return None
         context = TrackerContext(model, self.tracker_arm(master=True), self.scenario.ts_s, np.full(model.n, np.inf))
         return TRACKERS["nftsm"].build(self.teleop.master_nftsm, context)
 

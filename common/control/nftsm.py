@@ -33,7 +33,7 @@ Where this differs from the printed equations, and why:
   action through the observer and winds up to the torque limit;
 * the terminal term has a boundary layer: sig(s)^δ₂'s slope is infinite at s = 0, so in discrete time s
   limit-cycles about 0 and the torque chatters (measured on ``planar-teleop``: a total variation in free motion
-  210 times computed torque's).
+  215 times computed torque's).
 
 The reaching time to s = 0 and the sliding time to the ϖ-ball are bounded by :meth:`Nftsm.sliding_time_bound_s`
 (the paper's (67)–(68), with the factor of Lemma 1 it drops). Inside the ϖ-ball both exponents exceed 1, so
