@@ -125,6 +125,7 @@ class OperatorCore:
         self.tau = np.zeros(n_dof)
         self.bad_acks = 0  # slave acks of an epoch this operator never sent, dropped
         self._silent = np.zeros(n_dof)
+        self._nan = np.full(n_dof, np.nan)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, n_dof: int, security: Security, session: int) -> "OperatorCore":
@@ -183,8 +184,7 @@ class OperatorCore:
         if self.machine.state is OperatorState.ACTIVE:
             tau, u = self._raw(q, dq) if self.raw else self._port_step(q, dq, w_m)
             if self.tracker is not None and self.mode is Mode.AUTONOMOUS and np.isfinite(self.q_sr[0]):
-                zero = self._silent
-                nan = np.full(self.n, np.nan)  # no push to track on the master
+                zero, nan = self._silent, self._nan  # no push to track on the master
                 tau = tau + self.tracker.compute(q, dq, Demand(self.q_sr, self.dq_sr, zero, True, nan, nan,
                                                                zero if comp is None else comp))
         else:

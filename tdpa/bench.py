@@ -113,9 +113,10 @@ def _per_call_us(fn, calls: int) -> float:
 
 def control_bench(*, repeat: int, out: Path, calls: int = 2000) -> str:
     """The per-cycle cost of the slave's trackers (computed torque, the NFTSM on the rigid-body model), of its
-    torque observer, and of the operator's: the master's observer and the master law's NFTSM, on each arm of CONTROL_PRESETS, at states along a slow motion about
-    the start pose: the median of ``repeat`` timings of ``calls`` calls [µs], and in reference units (one
-    unit of :func:`reference_unit_s`, timed beside them) and as a share of the 1 ms period."""
+    torque observer, and of the operator's: the master's observer and the master law's NFTSM, on each arm of
+    CONTROL_PRESETS, at states along a slow motion about the start pose: the median of ``repeat`` timings of
+    ``calls`` calls [µs], and in reference units (one unit of :func:`reference_unit_s`, timed beside them) and as
+    a share of the 1 ms period."""
     from common.control.tracker import Demand
     from common.physics.mujoco_plant import MujocoPlant
     from common.physics.pinocchio_model import PinocchioModel
@@ -141,8 +142,7 @@ def control_bench(*, repeat: int, out: Path, calls: int = 2000) -> str:
         master_obs = sc.teleop.master_observer.build(sc.observer_arm(master=True), ts)
         law = load_scenario(name, overrides=["teleop.master_law=nftsm"]).build_master_tracker(
             PinocchioModel(sc.master_path(), sc.robot.site))
-        nan = np.full(n, np.nan)
-        follows = [Demand(q[i] + 0.01, dq[i], np.zeros(n), True, nan, nan, np.zeros(n)) for i in range(calls)]
+        follows = [Demand.of_positions(q[i] + 0.01, dq[i], np.zeros(n), autonomous=True) for i in range(calls)]
         cases = {f"tracker {k}": (lambda i, tr=tr: tr.compute(q[i], dq[i], demands[i])) for k, tr in trackers.items()}
         cases["slave observer (rbd)"] = lambda i: slave_obs.estimate(q[i], dq[i], tau)
         cases["master observer (rbd)"] = lambda i: master_obs.estimate(q[i], dq[i], tau)

@@ -271,9 +271,10 @@ def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[st
     if rows and "requests" in rows[0]:  # tele-operation: a row per run, no MSE
         click.echo(teleop_sweep_table(rows))
         if baselines:
+            table = baseline_table(rows, scenario)
             files.append(out / "baselines.md")
-            files[-1].write_text(baseline_table(rows, scenario) + "\n", encoding="utf-8")
-            click.echo(files[-1].read_text(encoding="utf-8"), nl=False)
+            files[-1].write_text(table + "\n", encoding="utf-8")
+            click.echo(table)
     else:
         files.append(mse_vs_rtt(rows, out / "mse_vs_rtt.png", title=f"{scenario}: in-plane MSE over RTT"))
         click.echo(sweep_table(rows))
@@ -393,7 +394,7 @@ def plot(run_dirs: tuple[Path, ...], out: Path | None) -> None:
 Examples:
   tdpa bench                 # lockstep speed of planar-fig5 and fr3-circle, plus a profile
   tdpa bench lockstep --repeat 9
-  tdpa bench control         # per-cycle cost of the slave's trackers and observer, and the master's observer
+  tdpa bench control         # per-cycle cost of the slave's trackers and observer, the master's observer and law
   tdpa bench realtime        # 60 s real runs of fr3-circle, without and with the shim, beside the machine's floor
   tdpa bench netem           # the shim's delay and loss accuracy against a loopback baseline
   tdpa bench fuzz --packets 200000 --duration 30   # a live run under attack against a clean one
@@ -415,8 +416,9 @@ def bench(what: str, repeat: int, duration: float | None, packets: int | None, o
 
     lockstep: real-time factor (median and best of REPEAT) with and without the run log, against a
     reference workload timed in the same run, and a profile of one FR3 run by component.
-    control: the per-cycle cost of the slave's trackers (computed torque, NFTSM), its torque observer and the
-    master's, on the planar and FR3 pairs, in microseconds, reference units and shares of the period.
+    control: the per-cycle cost of the slave's trackers (computed torque, NFTSM), its torque observer, the
+    master's observer and the master law (NFTSM), on the planar and FR3 pairs, in microseconds, reference units
+    and shares of the period.
     realtime: the loop timing, success rate and tracking of real runs against lockstep at the same link,
     and the loop figures as multiples of the machine's floor (a lone loop with no work, a pure spin)
     measured before, between and after the runs.
