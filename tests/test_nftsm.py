@@ -89,6 +89,20 @@ def test_the_funnel_restarts_when_the_push_asked_starts_or_ends_while_the_arm_to
     assert resets == [1] * 5 + [2] * 5 + [3] * 5  # the onset, the goal's end, its start again
 
 
+def test_a_goal_that_pulls_the_arm_off_the_surface_ends_the_goals_contact_however_large() -> None:
+    """Under a sharp delay a burst of waves can swing the coupling's pull to draw the arm away: a contact
+    pushes one way only, so a goal against the arm's push is the goal's contact ending, as a goal of 0 is; a
+    goal sideways to the push is no contact either."""
+    tracker = _nftsm(ppc=PpcConfig(enabled=True))
+    touching = np.array([3.0, 1.0])
+    resets = []
+    for goal in ([3.0, 1.0],) * 3 + ([-20.0, -5.0],) * 3 + ([2.0, 0.5],) * 3 + ([-1.0, 3.0],) * 3:
+        tracker.compute(np.zeros(2), np.zeros(2), Demand(np.zeros(2), np.zeros(2), np.zeros(2), False,
+                                                         np.array(goal), touching, np.zeros(2)))
+        resets.append(tracker.funnel.resets)
+    assert resets == [1] * 3 + [2] * 3 + [3] * 3 + [4] * 3
+
+
 def test_the_reference_velocity_stays_within_the_joints_speed_limits() -> None:
     tracker = _nftsm(limits=0.2)
     far = Demand.of_positions(np.array([1.0, -1.0]), np.zeros(2), np.zeros(2))
@@ -100,17 +114,18 @@ def test_the_reference_velocity_stays_within_the_joints_speed_limits() -> None:
     assert np.abs(unclamped.s).min() > 10.0
 
 
-def _against_a_wall(ppc: bool, steps: int = 4000) -> tuple[np.ndarray, Nftsm]:
-    """The arm held still by a wall it is asked 5 mm into, and to push it with 2 N·m on joint 1: all the
-    torque goes into the wall, and the observer sees it after a first-order lag of 20 ms (its estimate, capped
-    at 5 N·m, compensated). The estimated push per step, shape (steps, 2)."""
-    tracker = _nftsm(ppc=PpcConfig(enabled=ppc, kappa0_nm=3.0, kappa_inf_nm=0.2))
+def _against_a_wall(ppc: bool, steps: int = 4000, depth: float = 0.005, hybrid: bool = True
+                    ) -> tuple[np.ndarray, Nftsm]:
+    """The arm held still by a wall it is asked ``depth`` [rad] into (5 mm), and to push it with 2 N·m on joint 1:
+    all the torque goes into the wall, and the observer sees it after a first-order lag of 20 ms (its estimate,
+    capped at 5 N·m, compensated). The estimated push per step, shape (steps, 2)."""
+    tracker = _nftsm(ppc=PpcConfig(enabled=ppc, kappa0_nm=3.0, kappa_inf_nm=0.2, hybrid=hybrid))
     q = dq = np.zeros(2)
     goal = np.array([2.0, 0.0])
     push_hat = np.zeros(2)
     pushes = np.empty((steps, 2))
     for k in range(steps):
-        demand = Demand(np.array([0.005, 0.0]), np.zeros(2), np.zeros(2), False, goal, push_hat,
+        demand = Demand(np.array([depth, 0.0]), np.zeros(2), np.zeros(2), False, goal, push_hat,
                         np.clip(-push_hat, -5.0, 5.0))
         tau = tracker.compute(q, dq, demand)
         push_hat = push_hat + TS / 0.02 * (tau - push_hat)
@@ -127,25 +142,74 @@ def test_the_funnel_holds_the_push_the_channel_asks_for_and_without_it_the_compe
     assert free[-1, 0] > 4.0  # compensation plus the position error: integral action, up to the cap and beyond
 
 
+def test_in_contact_the_hybrid_law_renders_the_asked_push_however_deep_the_target_and_the_papers_form_does_not(
+        ) -> None:
+    """A target 50 mm into the wall: the paper's form adds its funnel term to sliding terms that push with the
+    whole position error, and the error leaves the funnel; the hybrid law puts the asked push in the position
+    feedback's place along the push, and holds it."""
+    hybrid, t_h = _against_a_wall(ppc=True, depth=0.05)
+    paper, t_p = _against_a_wall(ppc=True, depth=0.05, hybrid=False)
+    assert abs(hybrid[-1, 0] - 2.0) < 0.25 and abs(paper[-1, 0] - 2.0) > 1.5
+    assert t_p.funnel.violations > 3000
+
+
 def test_the_funnel_narrows_resets_around_the_error_and_counts_the_steps_it_clamps() -> None:
     cfg = PpcConfig(kappa0_nm=4.0, kappa_inf_nm=0.5, rate_1_s=10.0)
     f = Funnel(cfg, 1, TS)
+    c = np.ones(1)
     assert f.kappa()[0] == pytest.approx(4.0)
-    assert f.step(np.zeros(1))[0] == 0.0
+    assert f.step(np.zeros(1), c)[0] == 0.0
     for _ in range(999):
-        f.step(np.zeros(1))
+        f.step(np.zeros(1), c)
     assert f.kappa()[0] == pytest.approx(0.5 + 3.5 * math.exp(-10.0), rel=1e-9)
-    e = f.step(np.array([0.2]))[0]
-    assert e > 0.2 and f.step(np.array([-0.2]))[0] == pytest.approx(-e, rel=1e-3)  # odd, and beyond ℇ
-    f.step(np.array([3.0]))  # outside the narrowed funnel: clamped
+    e = f.step(np.array([0.2]), c)[0]
+    assert e > 0.2 and f.step(np.array([-0.2]), c)[0] == pytest.approx(-e, rel=1e-3)  # odd, and beyond ℇ
+    f.step(np.array([3.0]), c)  # outside the narrowed funnel: clamped
     assert f.violations == 1
     f.reset(np.array([3.0]))
     assert f.kappa()[0] == pytest.approx(3.0 / (cfg.p * cfg.reset_margin))  # the error starts inside
-    f.step(np.array([3.0]))
+    f.step(np.array([3.0]), c)
     assert f.violations == 1
     # the goal is lagged as the observer's estimate is: it starts where asked, then follows at ts / (T + ts)
     assert f.goal(np.array([2.0]))[0] == 2.0
     assert f.goal(np.array([4.0]))[0] == pytest.approx(2.0 + 2.0 * TS / (cfg.goal_filter_s + TS))
+
+
+def test_the_tangents_slope_is_capped_at_max_gain_and_is_the_tangent_below_it() -> None:
+    """c dϵ/dℇ stays at or below max_gain across the funnel and beyond it, ϵ is continuous and odd, and where
+    the cap does not bind it is the paper's tangent."""
+    cfg = PpcConfig(kappa0_nm=2.0, kappa_inf_nm=1.0, max_gain=15.0)
+    gain = np.full(1, 0.5)
+    errs = np.linspace(-3.0, 3.0, 6001)
+    eps = np.array([Funnel(cfg, 1, TS).step(np.array([e]), gain)[0] for e in errs])  # each at ϰ = ϰ0
+    slope = gain[0] * np.diff(eps) / np.diff(errs)
+    assert slope.max() <= 15.0 * (1 + 1e-3) and slope.min() > 0.0  # so continuous, and monotone
+    assert slope.max() > 14.0  # the cap binds near the wall
+    assert eps[:3000] == pytest.approx(-eps[:3000:-1], rel=1e-9)  # odd
+    small = np.abs(errs) < 0.5
+    assert np.allclose(eps[small], errs[small] + np.tan(0.25 * math.pi * errs[small]), rtol=1e-9)
+
+
+def test_without_the_slope_cap_the_push_loop_through_the_observer_swings_every_period() -> None:
+    """The estimate follows the torque by ts / (T + ts) a period, as in rigid contact, and the law's other terms
+    push 6 N·m more than asked, so the error sits near the funnel's wall. There the tangent's slope makes the
+    loop gain exceed (T + ts) / ts and the torque swings each period; with the cap it settles."""
+    def run(max_gain: float) -> np.ndarray:
+        f = Funnel(PpcConfig(kappa0_nm=1.01, kappa_inf_nm=1.0, max_gain=max_gain), 1, TS)
+        gain, goal, push, taus = np.full(1, 0.5), 5.0, np.array([5.0]), []
+        for _ in range(400):
+            tau = 11.0 + gain * f.step(goal - push, gain)
+            push = push + TS / (0.02 + TS) * (tau - push)
+            taus.append(tau[0])
+        return np.array(taus[-100:])
+    capped, uncapped = run(15.0), run(1e9)
+    assert np.abs(np.diff(capped)).max() < 1e-3
+    assert np.abs(np.diff(uncapped)).mean() > 3.0  # swings of several N·m a period
+
+
+def test_a_torque_tracking_gain_above_the_slope_cap_fails_in_one_line() -> None:
+    with pytest.raises(ConfigError, match="max_gain = 15.0 must exceed .*c8"):
+        _nftsm(c8=(6.0,), ppc=PpcConfig(enabled=True))
 
 
 def test_the_plugin_builds_from_the_scenario_and_bad_keys_fail_in_one_line() -> None:

@@ -9,7 +9,10 @@ Per joint, with the target x* (the proxy in tele-operation, the replay in autono
     q̈_r = ẍ* - (α₁ γ₁ |r|^(γ₁-1) + α₂ γ₂ |r|^(γ₂-1)) ∘ ṙ
     τ = M q̈_r + C q̇_r + D q + E - sat(τ̂_ext) - c₁ sig(s)^δ₁ - c₂ sig(s)^δ₂ - c₃ s + c₄ ϵ  [- ς s + θ̂]
 
-``sig(x)^a = sign(x) |x|^a``; within the boundary layer |s| < φ the terminal term c₂ sig(s)^δ₂ is linear.
+``sig(x)^a = sign(x) |x|^a``; within the boundary layer |s| < φ the terminal term c₂ sig(s)^δ₂ is linear. In
+contact, with ``ppc.hybrid``, the law is split along the estimated push's direction ``u = push_hat / |push_hat|``:
+along u the position feedback (the terms after the model feedforward) gives way to the lagged goal,
+``τ += u uᵀ (goal - feedback)``, and c₄ ϵ corrects it; across u the law tracks the target as above.
 The model feedforward ``M q̈_r + C q̇_r + D q + E`` is the rigid-body model's or
 the crisp fuzzy model's (common/control/dynamics.py: ``Dynamics.feedforward``); ``sat(τ̂_ext)`` is the
 observer's estimate with its cap (its ``comp_limit_nm``); ϵ is the torque-tracking term of the funnel
@@ -33,7 +36,12 @@ Where this differs from the printed equations, and why:
   action through the observer and winds up to the torque limit;
 * the terminal term has a boundary layer: sig(s)^δ₂'s slope is infinite at s = 0, so in discrete time s
   limit-cycles about 0 and the torque chatters (measured on ``planar-teleop``: a total variation in free motion
-  215 times computed torque's).
+  215 times computed torque's);
+* in contact the position feedback gives way to the asked push along the push (hybrid force/position control,
+  the selection from the estimated push): with a target beyond a wall the sliding terms push with the whole
+  position error, more than the coupling asks (16 N·m more on ``planar-teleop-wall`` at zero delay), and a funnel
+  term that cancels that needs a loop gain through the observer above what keeps it stable (common/control/ppc.py:
+  ``max_gain``), so the error either flips the torque every period or sits outside the funnel.
 
 The reaching time to s = 0 and the sliding time to the ϖ-ball are bounded by :meth:`Nftsm.sliding_time_bound_s`
 (the paper's (67)–(68), with the factor of Lemma 1 it drops). Inside the ϖ-ball both exponents exceed 1, so
@@ -168,6 +176,11 @@ class Nftsm:
         self.alpha1, self.alpha2 = g["alpha1"], g["alpha2"]
         self.gains = {False: tuple(g[f"c{i}"] for i in (1, 2, 3, 4)), True: tuple(g[f"c{i}"] for i in (5, 6, 7, 8))}
         self.funnel = Funnel(cfg.ppc, n, ts_s)
+        for key, gain in (("c4", self.gains[False][3]), ("c8", self.gains[True][3])):
+            least = float(self.funnel.min_gain_cap(gain).max())
+            if cfg.ppc.enabled and not cfg.ppc.max_gain > least:
+                raise ConfigError(f"ppc.max_gain = {cfg.ppc.max_gain} must exceed {least:g}, {key} (1 + π / (2p)): "
+                                  f"lower {key} or raise max_gain")
         self.reset()
 
     def reset(self) -> None:
@@ -199,19 +212,25 @@ class Nftsm:
         s = cfg.k * (dq - dq_r)
         self.r, self.s = r, s
         c1, c2, c3, c4 = self.gains[d.autonomous]
-        tau = self.dynamics.feedforward(q, dq, ddq, dq_r, ddq_r)
-        tau = tau - c1 * sig(s, cfg.delta1) - c2 * terminal(s, cfg.delta2, cfg.boundary) - c3 * s
+        ff = self.dynamics.feedforward(q, dq, ddq, dq_r, ddq_r)
+        tau = ff - c1 * sig(s, cfg.delta1) - c2 * terminal(s, cfg.delta2, cfg.boundary) - c3 * s
         if cfg.compensate:
             tau = tau - d.comp
         touching = bool(np.abs(d.push_hat).max() > cfg.ppc.contact_nm)  # NaN (no observer): False
         if cfg.ppc.enabled and np.isfinite(d.push_goal).all():
             goal = self.funnel.goal(d.push_goal)  # lagged as the estimate is, in contact or not
-            asked = bool(np.abs(d.push_goal).max() > cfg.ppc.contact_nm)
+            asked = False
             if touching:
+                # the goal asks for a contact when it pushes the way the arm does: a contact pushes one way only,
+                # and a goal that pulls the arm off asks for the contact's end, however large it is
+                asked = bool(d.push_goal @ d.push_hat > cfg.ppc.contact_nm * np.linalg.norm(d.push_hat))
                 err = goal - d.push_hat
                 if not self._touching or d.autonomous != self._autonomous or asked != self._asked:
                     self.funnel.reset(err)  # at a contact onset, the arm's or the goal's, its end, and a switch
-                tau = tau + c4 * self.funnel.step(err)
+                if cfg.ppc.hybrid:  # along the push, the asked push in the position feedback's (tau - ff) place
+                    u = d.push_hat / np.linalg.norm(d.push_hat)
+                    tau = tau + u * (u @ (goal - (tau - ff)))
+                tau = tau + c4 * self.funnel.step(err, c4)
             self._asked = asked
         self._touching = touching
         self._autonomous = d.autonomous

@@ -12,11 +12,20 @@ silent or ill-posed:
   torque [N·m] whatever the units, and its gain on small errors still grows as the funnel narrows;
 * in discrete time ℇ can leave the funnel within a step (contact onset, a sharp delay), where the tangent
   would flip sign; ``|ξ / p|`` is clamped to ``clamp`` and each step it acts on is counted as a violation;
+* the tangent's slope is capped, as the NFTSM's terminal term has a boundary layer: the estimate ℇ is compared
+  with moves by only ``ts / (T + ts)`` of a torque change per period (the observer's time constant T, in rigid
+  contact), so a loop gain ``c dϵ/dℇ`` above ``(T + ts) / ts`` (21 at T = 20 ms) flips the torque every period,
+  and the tangent's slope grows without bound towards the funnel's wall. Beyond the ``|ξ|`` at which
+  ``c dϵ/dℇ`` reaches ``max_gain``, R continues as its tangent line there. Measured on ``planar-teleop-wall``
+  at zero delay without the cap: the torque-tracking term swung between -1 and -16 N·m every period, the contact
+  force between 60 and 3 N, in 39 tele-operated contact episodes, with 1 780 violations;
 * the funnel acts in contact only, and is reset (t = 0, ``ϰ0`` at least ``|ℇ| / (p · reset_margin)``) at each
   contact event and at each mode switch in contact, which the caller signals (common/control/nftsm.py): the
   arm's contact onset (a funnel that had narrowed in free motion would otherwise be violated by the first
-  contact), and the goal's own contact starting or ending while the arm touches (a replayed lift-off with the
-  arm still on the surface asks for a push of 0 at once). The paper's asymmetric bound ``h`` of (47) cannot be
+  contact), and the goal's own contact starting or ending while the arm touches: its component along the arm's
+  push crossing ``contact_nm`` (a replayed lift-off with the arm still on the surface asks for a push of 0 at
+  once; under a sharp delay a burst of waves can swing the coupling's pull to draw the arm off the surface, a
+  contact's end however large the pull). The paper's asymmetric bound ``h`` of (47) cannot be
   expressed with its symmetric (50), so we leave it out.
 """
 
@@ -54,12 +63,20 @@ class PpcConfig:
     goal_filter_s: float = field(default=0.02, metadata=doc(
         "s", ">= 0, finite", "The goal's first-order lag: the observer's time constant, so that the goal and the "
         "estimate it is compared with see a torque alike (0: none)."))
+    max_gain: float = field(default=15.0, metadata=doc(
+        "—", "> c · (1 + π / (2p)) for each torque-tracking gain c, finite", "The largest loop gain c dϵ/dℇ: the "
+        "tangent continues as a line beyond it. Below (T + ts) / ts of the observer (21 at T = 20 ms), else the "
+        "torque flips every period in rigid contact."))
+    hybrid: bool = field(default=True, metadata=doc(
+        "—", "true, false", "In contact, along the estimated push's direction the position feedback gives way to "
+        "the asked push (lagged), which the funnel's term corrects; across it the law tracks the target. false: "
+        "the paper's form, the funnel's term added to the whole law (docs/SHARED_CONTROL.md)."))
     contact_nm: float = field(default=0.5, metadata=doc(
         "N·m", "> 0, finite", "Contact: the estimated push's largest joint above this. The funnel acts only then, "
-        "and is reset at its onset, and when the push asked crosses this too."))
+        "and is reset at its onset, and when the push asked along the arm's push crosses this too."))
 
     def __post_init__(self) -> None:
-        for key in ("kappa0_nm", "kappa_inf_nm", "rate_1_s", "p", "contact_nm"):
+        for key in ("kappa0_nm", "kappa_inf_nm", "rate_1_s", "p", "max_gain", "contact_nm"):
             positive(getattr(self, key), key)
         if not self.kappa0_nm > self.kappa_inf_nm:
             raise ConfigError(f"kappa0_nm = {self.kappa0_nm} must exceed kappa_inf_nm = {self.kappa_inf_nm}")
@@ -105,12 +122,25 @@ class Funnel:
         self._kappa0 = np.maximum(c.kappa0_nm, np.abs(err) / (c.p * c.reset_margin))
         self.resets += 1
 
-    def step(self, err: np.ndarray) -> np.ndarray:
-        """ϵ [N·m], shape (n,), of the error ``err`` [N·m], shape (n,), this step; then time moves on a step."""
+    def min_gain_cap(self, gain: np.ndarray) -> np.ndarray:
+        """The least ``max_gain`` the torque-tracking gains ``gain`` [—], shape (n,), allow: their loop gain at
+        ξ = 0 once the funnel has narrowed, ``c (1 + π / (2p))``."""
+        return gain * (1.0 + 0.5 * math.pi / self.cfg.p)
+
+    def step(self, err: np.ndarray, gain: np.ndarray) -> np.ndarray:
+        """ϵ [N·m], shape (n,), of the error ``err`` [N·m], shape (n,), this step, for the torque-tracking gains
+        ``gain`` [—], shape (n,), that multiply it; then time moves on a step."""
         c = self.cfg
-        xi = err / self.kappa() / c.p
-        clamped = np.clip(xi, -c.clamp, c.clamp)
-        if np.any(clamped != xi):
+        kappa = self.kappa()
+        u = err / kappa / c.p  # ξ / p
+        if np.any(np.abs(u) > c.clamp):
             self.violations += 1
+        # the |u| where c dϵ/dℇ = 1 + (ϰ∞ / (ϰ p)) (π/2) sec²(π u / 2) reaches max_gain, at most the clamp
+        ratio = np.divide(c.max_gain, gain, out=np.full(self.n, np.inf), where=gain > 0.0)  # a gain of 0: no cap
+        sec2 = (ratio - 1.0) * (2.0 * c.p * kappa) / (math.pi * c.kappa_inf_nm)
+        edge = np.minimum(c.clamp, np.arccos(1.0 / np.sqrt(np.maximum(sec2, 1.0))) / (0.5 * math.pi))
+        a = np.abs(u)
+        line = np.tan(0.5 * math.pi * edge) + 0.5 * math.pi / np.cos(0.5 * math.pi * edge) ** 2 * (a - edge)
+        r = np.where(a <= edge, np.tan(0.5 * math.pi * u), np.sign(u) * line)
         self._t += self.ts
-        return err + c.kappa_inf_nm * np.tan(0.5 * math.pi * clamped)
+        return err + c.kappa_inf_nm * r
