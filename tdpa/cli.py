@@ -292,6 +292,32 @@ def _blur(ctx: click.Context, param: click.Parameter, value: str) -> float | str
 
 @main.command(epilog="""\b
 Examples:
+  tdpa gains models/fr3.npz --scenario fr3-teleop
+  tdpa gains models/planar.npz --scenario planar-teleop --master models/planar-master.npz
+  tdpa gains models/fr3.npz --scenario fr3-teleop --set teleop.tracker.nftsm.c4=[2.0] --json""")
+@click.argument("model", type=click.Path(dir_okay=False, exists=True, path_type=Path))
+@click.option("--scenario", required=True, help="The tele-operation scenario (a TOML file or a preset) whose NFTSM "
+              "gains and observers are checked: [teleop.tracker.nftsm], [teleop.master_nftsm].")
+@click.option("--master", "master_model", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="The master's fuzzy model (default: MODEL, for a master with the slave's inertia).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a config key. Repeatable.")
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+def gains(model: Path, scenario: str, master_model: Path | None, overrides: tuple[str, ...], as_json: bool) -> None:
+    """The H∞ index Υ of the LMI (76) for the scenario's NFTSM gains, per rule of the slave's fuzzy MODEL.
+
+    Minimises Υ over a diagonal P, joint by joint, with cvxpy (pip install 'tdpa-cloud[gains]'); Υ > √2
+    whatever the gains (docs/SHARED_CONTROL.md, "The H∞ index").
+    """
+    import json
+
+    from tdpa.gains import gains_lines, gains_report
+
+    report = gains_report(model, scenario, master_model, list(overrides))
+    click.echo(json.dumps(report, indent=2) if as_json else gains_lines(report))
+
+
+@main.command(epilog="""\b
+Examples:
   tdpa sim planar-excite --out runs/planar-excite
   tdpa identify runs/planar-excite --out models/planar.npz
   tdpa sim fr3-excite --seed 1 --out runs/fr3-excite-1

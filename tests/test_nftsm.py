@@ -262,3 +262,27 @@ def test_the_step_run_presets_carry_the_tele_operation_presets_gains(arm: str) -
     teleop = load_scenario(f"{arm}-teleop", overrides=nftsm).teleop.tracker.params
     excite = load_scenario(f"{arm}-excite", overrides=["excitation.control=tracker"]).teleop.tracker.params
     assert excite == teleop
+
+
+def _wall_at_zero_delay(tmp_path, *ppc: str) -> tuple[int, int]:
+    """`planar-teleop-wall`'s tele-operated contact (the target 20 mm beyond the wall from 4.5 s to 8.5 s) with the
+    `nftsm` baseline at zero delay: (funnel violations, tele-operated contact episodes)."""
+    from common.runtime import runlog
+    from tdpa.baselines import baseline
+    from tdpa.lockstep import simulate
+
+    sc = load_scenario("planar-teleop-wall", overrides=[
+        *baseline("nftsm").overrides, "scenario.duration_s=9.0", "netem.up.spec='delay 0ms'",
+        "netem.down.spec='delay 0ms'", *(f"teleop.tracker.nftsm.ppc.{kv}" for kv in ppc)])
+    res = simulate(sc, out_dir=tmp_path)
+    force = runlog.load(tmp_path)["f_contact"] > 0.1
+    return res.summary["robot"]["tracker"]["funnel_violations"], int((~force[:-1] & force[1:]).sum())
+
+
+def test_at_zero_delay_the_papers_form_bounces_on_the_wall_and_the_hybrid_law_holds_its_funnel(tmp_path) -> None:
+    """The loop through the observer: the paper's additive form, its tangent unbounded, flips the torque every
+    period near the funnel's wall and the contact bounces; the hybrid law with the capped slope stays down."""
+    violations, episodes = _wall_at_zero_delay(tmp_path / "hybrid")
+    assert violations == 0 and episodes <= 2
+    violations, episodes = _wall_at_zero_delay(tmp_path / "paper", "hybrid=false", "max_gain=1e9")
+    assert violations > 100 and episodes > 10  # measured: 176 and 88

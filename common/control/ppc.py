@@ -17,7 +17,7 @@ silent or ill-posed:
   contact), so a loop gain ``c dϵ/dℇ`` above ``(T + ts) / ts`` (21 at T = 20 ms) flips the torque every period,
   and the tangent's slope grows without bound towards the funnel's wall. Beyond the ``|ξ|`` at which
   ``c dϵ/dℇ`` reaches ``max_gain``, R continues as its tangent line there. Measured on ``planar-teleop-wall``
-  at zero delay without the cap: the torque-tracking term swung between -1 and -16 N·m every period, the contact
+  at zero delay before the cap: the torque-tracking term swung between -1 and -16 N·m every period, the contact
   force between 60 and 3 N, in 39 tele-operated contact episodes, with 1 780 violations;
 * the funnel acts in contact only, and is reset (t = 0, ``ϰ0`` at least ``|ℇ| / (p · reset_margin)``) at each
   contact event and at each mode switch in contact, which the caller signals (common/control/nftsm.py): the

@@ -121,6 +121,12 @@ class FuzzyModel:
     def rules(self) -> int:
         return self.centers.shape[1]
 
+    def rule_inertias(self) -> np.ndarray:
+        """Each rule's own inertia on each joint, the q̈_a coefficient of joint a's consequent ``M^l_aa`` [kg·m²]
+        (scaled by 1/λ_aa, as :meth:`crisp` scales a decentralised M), shape (c, n)."""
+        n = self.n_dof
+        return (self.coef[np.arange(n), :, 1 + np.arange(n)] / self.rga[:, None]).T
+
     def friction(self, dq: np.ndarray) -> np.ndarray:
         """The friction term's regressor of dq [rad/s] (:func:`coulomb`), shape (n,) or (N, n)."""
         return coulomb(dq, self.friction_eps)
