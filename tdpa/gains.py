@@ -136,8 +136,10 @@ def gains_report(model: Path, scenario: str, master_model: Path | None, override
     sc = load_scenario(scenario, overrides=[*base, *overrides])
     if not sc.teleop.enabled:
         raise ConfigError(f"'{scenario}' is not a tele-operation scenario: (76) joins a master and a slave")
-    slave_model = FuzzyModel.load(model)
-    master_fuzzy = FuzzyModel.load(master_model) if master_model else slave_model
+    arm, master_arm = sc.tracker_arm(), sc.tracker_arm(master=True)
+    slave_model = FuzzyModel.load(model, joints=arm.joints(), arm=arm.digest())  # this slave's, not another arm's
+    master_fuzzy = (FuzzyModel.load(master_model, joints=master_arm.joints(), arm=master_arm.digest())
+                    if master_model else slave_model)
     n = slave_model.n_dof
 
     def time_constant(section) -> float:

@@ -15,8 +15,10 @@ import pytest
 
 from common.runtime.recorder import Recorder
 from tdpa.cli import main
+from tdpa.identify import identify
+from test_fuzzy_model import _arm_samples
 
-INPUTS = {"run_dirs", "key_file", "check", "validate", "model_path"}  # path parameters a command reads
+INPUTS = {"run_dirs", "key_file", "check", "validate", "model_path", "model", "master_model"}  # paths a command reads
 OUTPUTS = {"out", "file"}  # path parameters a command writes
 
 
@@ -35,6 +37,7 @@ def _valid(tmp: Path, key: Path, run: Path) -> dict[tuple[str, ...], dict[str, s
     """Per command, parameter values that pass (never run as they are: each case spoils one)."""
     node = {"scenario": "planar-fig5", "bind": "127.0.0.1:1", "peer": "127.0.0.1:2", "duration": "1",
             "out": str(tmp / "node"), "key_file": str(key), "no_rt": True}
+    model = str(identify(_arm_samples(n=1000), rules=2, seed=0)[0].save(tmp / "planar-model.npz"))
     return {
         (): {},
         ("sim",): {"scenario": "planar-fig5", "out": str(tmp / "sim")},
@@ -43,6 +46,7 @@ def _valid(tmp: Path, key: Path, run: Path) -> dict[tuple[str, ...], dict[str, s
         ("sweep",): {"scenario": "planar-fig5", "rtts": "0", "jobs": "1", "out": str(tmp / "sweep")},
         ("plot",): {"run_dirs": str(run), "out": str(tmp / "fig8.png")},
         ("identify",): {"run_dirs": str(run), "out": str(tmp / "model.npz")},
+        ("gains",): {"model": model, "scenario": "planar-teleop", "master_model": model},
         ("bench",): {"what": "lockstep", "out": str(tmp / "bench")},
         ("robot",): node,
         ("cloud",): node,

@@ -62,6 +62,7 @@ def test_the_command_reports_each_rule_and_refuses_a_scenario_without_tele_opera
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 + 3 + 1 and lines[-1].startswith("Υ = ")
     assert float(lines[-1].split()[2].rstrip(",")) > math.sqrt(2.0)
-    bad = runner.invoke(main, ["gains", str(path), "--scenario", "planar-fig5"])
-    assert bad.exit_code == 2 and "not a tele-operation scenario" in bad.output
-    assert len(bad.output.strip().splitlines()) == 1
+    for scenario, why in (("planar-fig5", "not a tele-operation scenario"), ("fr3-teleop", "this robot has 7")):
+        bad = runner.invoke(main, ["gains", str(path), "--scenario", scenario])
+        assert bad.exit_code == 2 and why in bad.output
+        assert len(bad.output.strip().splitlines()) == 1

@@ -179,7 +179,7 @@ class Nftsm:
         for key, gain in (("c4", self.gains[False][3]), ("c8", self.gains[True][3])):
             least = float(self.funnel.min_gain_cap(gain).max())
             if cfg.ppc.enabled and not cfg.ppc.max_gain > least:
-                raise ConfigError(f"ppc.max_gain = {cfg.ppc.max_gain} must exceed {least:g}, {key} (1 + π / (2p)): "
+                raise ConfigError(f"ppc.max_gain = {cfg.ppc.max_gain} must exceed {key} (1 + π / (2p)) = {least:g}: "
                                   f"lower {key} or raise max_gain")
         self.reset()
 
