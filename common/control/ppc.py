@@ -100,6 +100,7 @@ class Funnel:
         self._kappa0 = np.full(n, cfg.kappa0_nm)
         self._goal: np.ndarray | None = None
         self._pull = ts_s / (cfg.goal_filter_s + ts_s)  # the lag's implicit-Euler weight
+        self._edges: dict[bytes, float] = {}  # _least_edge per gain set
 
     def new_session(self) -> None:
         """Forget the goal's lag (a new session's goal starts where asked); the counts run on over the run."""
@@ -133,14 +134,30 @@ class Funnel:
         c = self.cfg
         kappa = self.kappa()
         u = err / kappa / c.p  # ξ / p
-        if np.any(np.abs(u) > c.clamp):
-            self.violations += 1
-        # the |u| where c dϵ/dℇ = 1 + (ϰ∞ / (ϰ p)) (π/2) sec²(π u / 2) reaches max_gain, at most the clamp
-        ratio = np.divide(c.max_gain, gain, out=np.full(self.n, np.inf), where=gain > 0.0)  # a gain of 0: no cap
-        sec2 = (ratio - 1.0) * (2.0 * c.p * kappa) / (math.pi * c.kappa_inf_nm)
-        edge = np.minimum(c.clamp, np.arccos(1.0 / np.sqrt(np.maximum(sec2, 1.0))) / (0.5 * math.pi))
         a = np.abs(u)
-        line = np.tan(0.5 * math.pi * edge) + 0.5 * math.pi / np.cos(0.5 * math.pi * edge) ** 2 * (a - edge)
-        r = np.where(a <= edge, np.tan(0.5 * math.pi * u), np.sign(u) * line)
+        worst = a.max()
+        if worst > c.clamp:
+            self.violations += 1
+        if worst <= self._least_edge(gain):  # the cap cannot bind (the usual case): the tangent alone
+            r = np.tan(0.5 * math.pi * u)
+        else:
+            edge = self._edge(gain, kappa)
+            line = np.tan(0.5 * math.pi * edge) + 0.5 * math.pi / np.cos(0.5 * math.pi * edge) ** 2 * (a - edge)
+            r = np.where(a <= edge, np.tan(0.5 * math.pi * u), np.sign(u) * line)
         self._t += self.ts
         return err + c.kappa_inf_nm * r
+
+    def _edge(self, gain: np.ndarray, kappa: np.ndarray | float) -> np.ndarray:
+        """Per joint, the |ξ / p| at which c dϵ/dℇ = 1 + (ϰ∞ / (ϰ p)) (π/2) sec²(π ξ / (2p)) reaches max_gain,
+        at most the clamp, for the gains ``gain`` and the funnel's half-width ``kappa`` [N·m]."""
+        c = self.cfg
+        ratio = np.divide(c.max_gain, gain, out=np.full(self.n, np.inf), where=gain > 0.0)  # a gain of 0: no cap
+        sec2 = (ratio - 1.0) * (2.0 * c.p * kappa) / (math.pi * c.kappa_inf_nm)
+        return np.minimum(c.clamp, np.arccos(1.0 / np.sqrt(np.maximum(sec2, 1.0))) / (0.5 * math.pi))
+
+    def _least_edge(self, gain: np.ndarray) -> float:
+        """The least edge over every joint and width (the funnel at its narrowest, ϰ∞), once per gain set."""
+        key = gain.tobytes()
+        if key not in self._edges:
+            self._edges[key] = float(self._edge(gain, self.cfg.kappa_inf_nm).min())
+        return self._edges[key]
