@@ -215,7 +215,9 @@ Examples:
   tdpa sweep fr3-circle --rtt-ms 80,160 --presets 100±50ms,200±100ms,sharp-1500±1100ms \\
       --schemes energy,wave --seeds 3
   tdpa sweep planar-teleop-wall --presets 200±100ms --variants modified --seeds 3 \\
-      --baselines nftsm,computed-torque,position-replay,raw-positions --keep-logs""")
+      --baselines nftsm,computed-torque,position-replay,raw-positions --keep-logs
+  tdpa sweep fr3-circle --rtt-ms 0,80,160,240 --seeds 10 --executor dask --scheduler tcp://10.0.0.5:8786
+  tdpa sweep fr3-circle --rtt-ms 0,80,160,240 --seeds 10 --resume     # after an interrupted sweep""")
 @click.argument("scenario")
 @click.option("--rtt-ms", "rtts", default="", callback=_floats_or_none,
               help="Round-trip delays [ms], comma-separated; split evenly over the two directions.")
@@ -232,21 +234,32 @@ Examples:
 @click.option("--seeds", type=click.IntRange(1), default=1, show_default=True, help="Seeds 0..N-1 per point.")
 @click.option("--jobs", type=click.IntRange(1), default=None, help="Worker processes (default: CPU count).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override any config key, for every run.")
-@click.option("--keep-logs", is_flag=True, help="Keep every run's log (log/) and summary.json under OUT/runs/.")
+@click.option("--keep-logs", is_flag=True, help="Keep every run's log (log/) and summary.json under OUT/runs/ (on the "
+              "workers with --executor dask, unless --gather).")
+@click.option("--executor", "executor_name", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+              help="Where the runs execute: this machine's processes, or a Dask cluster (pip install "
+                   "'tdpa-cloud[cluster]'; docs/SWEEPS.md).")
+@click.option("--scheduler", default=None, metavar="ADDRESS", help="The Dask scheduler, e.g. tcp://10.0.0.5:8786.")
+@click.option("--gather", is_flag=True, help="With --executor dask: bring each run's log back to OUT/runs/ "
+              "(implies --keep-logs).")
+@click.option("--resume", is_flag=True, help="Skip the runs whose row OUT/rows/ already holds under the same "
+              "configuration digest: an interrupted sweep goes on where it stopped.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="Output folder (default runs/sweep-SCENARIO).")
 def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[str], variants: list[str],
           baselines: list[str], seeds: int, jobs: int | None, overrides: tuple[str, ...], keep_logs: bool,
-          out: Path | None) -> None:
+          executor_name: str, scheduler: str | None, gather: bool, resume: bool, out: Path | None) -> None:
     """Run SCENARIO at every (RTT or preset) x scheme x variant x seed in lockstep, in parallel.
 
     Writes OUT/sweep.csv, OUT/sweep.json (one row per run) and OUT/mse_vs_rtt.png (cf. paper Fig. 7),
     and prints a table of the mean in-plane MSE per RTT and variant. A tele-operation scenario's sweep has
     a row per run with its switches and errors (docs/SUMMARIES.md), and no MSE figure; with --baselines, also
-    OUT/baselines.md, a table per network comparing them over the seeds.
+    OUT/baselines.md, a table per network comparing them over the seeds. Each run's row is kept in OUT/rows/
+    as it finishes, for --resume.
     """
     import os
 
+    from tdpa.executors import executor
     from tdpa.plots import mse_vs_rtt
     from tdpa.report import baseline_table, sweep_table, teleop_sweep_table
     from tdpa.sweep import RunSpec, preset_rtt_ms, sweep as run_sweep, write_rows
@@ -260,11 +273,17 @@ def sweep(scenario: str, rtts: list[float], presets: list[str], schemes: list[st
     points = [(rtt, "") for rtt in rtts] + [(preset_rtt_ms(p), p) for p in presets]
     specs = [RunSpec(scenario, rtt, v, s, tuple(overrides), scheme, preset, b) for rtt, preset in points
              for b in (baselines or [""]) for scheme in (schemes or [""]) for v in variants for s in range(seeds)]
-    jobs = jobs or os.cpu_count() or 1
-    with click.progressbar(length=len(specs), label=f"{len(specs)} runs on {jobs} processes",
+    runner = executor(executor_name, jobs=jobs or os.cpu_count() or 1, scheduler=scheduler)
+    with click.progressbar(length=len(specs), label=f"{len(specs)} runs {runner.describe()}",
                            file=sys.stderr) as bar:
-        rows = run_sweep(specs, jobs=jobs, runs_dir=out / "runs" if keep_logs else None,
-                         on_done=lambda row: bar.update(1))
+        def started(reused: int, to_run: int) -> None:
+            if reused:
+                click.echo(f"resuming: {reused} of {len(specs)} runs already done, {to_run} to run", err=True)
+                bar.update(reused)
+
+        rows = run_sweep(specs, executor=runner, runs_dir=out / "runs" if keep_logs or gather else None,
+                         rows_dir=out / "rows", resume=resume, gather=gather and executor_name == "dask",
+                         on_start=started, on_done=lambda row: bar.update(1))
     files = write_rows(out, rows, {"scenario": scenario, "rtt_ms": rtts, "presets": presets, "schemes": schemes,
                                    "variants": variants, "baselines": baselines, "seeds": seeds,
                                    "overrides": list(overrides)})

@@ -9,8 +9,11 @@ uplink loss. Rows carry the run's summary figures; ``rtt_ms`` of a preset is its
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
 import json
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import tarfile
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -21,6 +24,7 @@ from common.config.netem import LinkSection
 from common.config.load import load_scenario
 from common.errors import ConfigError
 from common.runtime.summary import write_summary
+from tdpa.executors import Executor
 from tdpa.report import figure
 
 COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m2", "rms_error_m", "final_error_m",
@@ -103,17 +107,28 @@ def network_overrides(scenario: str, rtt_ms: float, base: tuple[str, ...] = ()) 
             for k, v in (("delay_ms", one_way), ("jitter_ms", one_way * ratio))]
 
 
-def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
-    """Simulate one run and return its sweep row (module level: it runs in worker processes)."""
-    from tdpa.lockstep import simulate
-
+def spec_scenario(spec: RunSpec):
+    """The run's whole configuration (common.config.scenario.Scenario): the scenario with the spec's baseline,
+    overrides, scheme, network, variant and seed."""
     from tdpa.baselines import baseline
 
     own = baseline(spec.baseline).overrides if spec.baseline else ()
     base = (*own, *spec.overrides, *([f"tdpa.scheme={spec.scheme}"] if spec.scheme else []))
     network = (preset_overrides(spec.scenario, spec.preset, base) if spec.preset
                else network_overrides(spec.scenario, spec.rtt_ms, base))
-    sc = load_scenario(spec.scenario, variant=spec.variant, overrides=[*base, *network], seed=spec.seed)
+    return load_scenario(spec.scenario, variant=spec.variant, overrides=[*base, *network], seed=spec.seed)
+
+
+def config_digest(spec: RunSpec) -> str:
+    """The digest of the run's resolved configuration: a row stored under another digest is another run's."""
+    return hashlib.sha256(repr(spec_scenario(spec)).encode()).hexdigest()
+
+
+def run_one(spec: RunSpec, runs_dir: Path | None = None) -> dict[str, Any]:
+    """Simulate one run and return its sweep row (module level: it runs in worker processes)."""
+    from tdpa.lockstep import simulate
+
+    sc = spec_scenario(spec)
     out = runs_dir / spec.name if runs_dir is not None else None
     s = simulate(sc, out_dir=out).summary
     if s.get("topology") == "teleop":
@@ -148,23 +163,68 @@ def _teleop_row(s: dict[str, Any], spec: RunSpec, sc) -> dict[str, Any]:
     return row
 
 
-def sweep(specs: list[RunSpec], *, jobs: int, runs_dir: Path | None = None,
+def run_task(spec: RunSpec, runs_dir: str | None, gather: bool) -> tuple[dict[str, Any], bytes | None]:
+    """A run on a worker: its row and, with ``gather``, its run folder as a gzipped tar (for the driver to
+    unpack); ``runs_dir`` is a folder on the worker (None: no log)."""
+    if not gather:
+        return run_one(spec, Path(runs_dir) if runs_dir is not None else None), None
+    with tempfile.TemporaryDirectory(prefix="tdpa-run-") as tmp:
+        row = run_one(spec, Path(tmp))
+        buf = io.BytesIO()
+        with tarfile.open(fileobj=buf, mode="w:gz") as tar:
+            tar.add(Path(tmp) / spec.name, arcname=spec.name)
+    return row, buf.getvalue()
+
+
+def stored_row(rows_dir: Path, spec: RunSpec, digest: str) -> dict[str, Any] | None:
+    """The row a finished run left in ``rows_dir``, if it was made with the configuration ``digest``."""
+    try:
+        stored = json.loads((rows_dir / f"{spec.name}.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return stored["row"] if isinstance(stored, dict) and stored.get("digest") == digest else None
+
+
+def _store_row(rows_dir: Path, spec: RunSpec, digest: str, row: dict[str, Any]) -> None:
+    """The finished run's row, written whole or not at all (a kill leaves no half a file)."""
+    rows_dir.mkdir(parents=True, exist_ok=True)
+    tmp = rows_dir / f".{spec.name}.json.tmp"
+    tmp.write_text(json.dumps({"digest": digest, "spec": spec.name, "row": row}, default=float), encoding="utf-8")
+    tmp.replace(rows_dir / f"{spec.name}.json")
+
+
+def sweep(specs: list[RunSpec], *, executor: Executor, runs_dir: Path | None = None, rows_dir: Path | None = None,
+          resume: bool = False, gather: bool = False, on_start: Callable[[int, int], None] | None = None,
           on_done: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Run every spec on ``jobs`` processes; rows come back sorted by (rtt, network, baseline, scheme, variant,
-    seed), the baselines and variants in the specs' order."""
-    rows = []
-    if jobs <= 1:
-        for spec in specs:
-            rows.append(run_one(spec, runs_dir))
-            if on_done:
-                on_done(rows[-1])
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            futures = [pool.submit(run_one, spec, runs_dir) for spec in specs]
-            for fut in as_completed(futures):
-                rows.append(fut.result())
-                if on_done:
-                    on_done(rows[-1])
+    """Run every spec on ``executor``; rows come back sorted by (rtt, network, baseline, scheme, variant, seed),
+    the baselines and variants in the specs' order, whatever the executor.
+
+    Each finished run's row goes to ``rows_dir`` with its configuration digest as it arrives. With ``resume``, a
+    spec whose row is there under the same digest is not run again. ``runs_dir``: the runs' logs, on the workers,
+    or here with ``gather``. ``on_start(reused, to_run)`` is called once, ``on_done(row)`` per run finished."""
+    digests = [config_digest(spec) for spec in specs] if rows_dir is not None else [""] * len(specs)
+    rows: list[dict[str, Any]] = []
+    todo = []
+    for spec, digest in zip(specs, digests):
+        row = stored_row(rows_dir, spec, digest) if resume and rows_dir is not None else None
+        if row is None:
+            todo.append((spec, digest))
+        else:
+            rows.append(row)
+    if on_start:
+        on_start(len(rows), len(todo))
+    remote = str(runs_dir) if runs_dir is not None and not gather else None
+    tasks = [(spec, remote, gather and runs_dir is not None) for spec, _ in todo]
+    for i, (row, archive) in executor.map(run_task, tasks):
+        spec, digest = todo[i]
+        if archive is not None and runs_dir is not None:
+            with tarfile.open(fileobj=io.BytesIO(archive), mode="r:gz") as tar:
+                tar.extractall(runs_dir, filter="data")
+        if rows_dir is not None:
+            _store_row(rows_dir, spec, digest, row)
+        rows.append(row)
+        if on_done:
+            on_done(row)
     order = {v: i for i, v in enumerate(dict.fromkeys(s.variant for s in specs))}  # a row's may be "custom"
     first = {b: i for i, b in enumerate(dict.fromkeys(s.baseline for s in specs))}
     return sorted(rows, key=lambda r: (r["rtt_ms"], r["network"], first.get(r.get("baseline", ""), 0), r["scheme"],
