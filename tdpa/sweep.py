@@ -213,7 +213,7 @@ def sweep(specs: list[RunSpec], *, executor: Executor, runs_dir: Path | None = N
             rows.append(row)
     if on_start:
         on_start(len(rows), len(todo))
-    remote = str(runs_dir) if runs_dir is not None and not gather else None
+    remote = str(runs_dir.resolve()) if runs_dir is not None and not gather else None  # a worker's cwd differs
     tasks = [(spec, remote, gather and runs_dir is not None) for spec, _ in todo]
     for i, (row, archive) in executor.map(run_task, tasks):
         spec, digest = todo[i]
