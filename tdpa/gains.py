@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common.config.fields import per_joint
 from common.config.load import load_scenario
 from common.control.nftsm import NftsmConfig
 from common.errors import ConfigError, EnvironmentFailure
@@ -55,9 +56,11 @@ class PairGains:
     time_constant_s: float
 
     @classmethod
-    def of(cls, cfg: NftsmConfig, n: int, time_constant_s: float) -> "PairGains":
-        g = [np.broadcast_to(np.asarray(getattr(cfg, key), dtype=float), (n,)) for key in ("c1", "c2", "c3", "c4")]
-        return cls(*g, cfg.k, time_constant_s)
+    def of(cls, cfg: NftsmConfig, n: int, time_constant_s: float, prefix: str) -> "PairGains":
+        """The gains of ``cfg`` (the table ``prefix``) for ``n`` joints; a ConfigError for a length that is not 1
+        or ``n``."""
+        return cls(*(per_joint(getattr(cfg, key), f"{prefix}.{key}", n) for key in ("c1", "c2", "c3", "c4")),
+                   cfg.k, time_constant_s)
 
 
 def joint_index(m: np.ndarray, master: PairGains, slave: PairGains, joint: int) -> float | None:
@@ -149,8 +152,8 @@ def gains_report(model: Path, scenario: str, master_model: Path | None, override
                               "observer's F = I / T")
         return float(t)
 
-    slave = PairGains.of(sc.teleop.tracker.params, n, time_constant(sc.observer))
-    master = PairGains.of(sc.teleop.master_nftsm, n, time_constant(sc.teleop.master_observer))
+    slave = PairGains.of(sc.teleop.tracker.params, n, time_constant(sc.observer), "teleop.tracker.nftsm")
+    master = PairGains.of(sc.teleop.master_nftsm, n, time_constant(sc.teleop.master_observer), "teleop.master_nftsm")
     rules = rule_indices(slave_model, master_fuzzy, master, slave)
     solved = [r.upsilon for r in rules if r.upsilon is not None]
     return {"model": str(model), "master_model": str(master_model or model), "scenario": scenario,

@@ -85,7 +85,7 @@ def teleop_figures(rows: Iterable[dict[str, np.ndarray]], modes: list[dict[str, 
                 j = int(np.clip(np.searchsorted(t, t0), 1, len(t) - 1)) if len(t) > 1 else 0
                 j = j - 1 if len(t) > 1 and abs(t[j - 1] - t0) <= abs(t[j] - t0) else j  # the nearest row
                 drift[i] = float(follow[j])
-        contact.add(c)
+        contact.add(c, cut)
         e = c["E_obs"][np.isfinite(c["E_obs"])]
         if e.size:
             e_min, e_last = min(e_min, float(e.min())), float(e[-1])
@@ -126,7 +126,9 @@ class _Interaction:
         self.last_contact_t = -np.inf
         self.prev_tau: np.ndarray | None = None  # the last row's tau_applied if it was free
 
-    def add(self, c: dict[str, np.ndarray]) -> None:
+    def add(self, c: dict[str, np.ndarray], limited: np.ndarray) -> None:
+        """The chunk of rows ``c``, with ``limited`` [bool], shape (rows,): the rows whose applied torque was not
+        the one commanded."""
         t, f, mode = c["t"], c["f_contact"], c["mode_s"]
         for m in (0, 1):
             at = np.flatnonzero(mode == m)
@@ -147,7 +149,7 @@ class _Interaction:
         free = (t - since >= FREE_AFTER_S) & np.isfinite(c["q_ref"][:, 0])
         applied = c["tau_applied"]
         self.free[0] += int(np.count_nonzero(free))
-        self.free[1] += int(np.count_nonzero(free & (applied != c["tau_r"]).any(axis=1)))
+        self.free[1] += int(np.count_nonzero(free & limited))
         prev = np.concatenate([[self.prev_tau is not None], free[:-1]]) if t.size else free
         before = np.vstack([self.prev_tau if self.prev_tau is not None else applied[:1], applied[:-1]])
         step = free & prev

@@ -62,7 +62,10 @@ def test_the_command_reports_each_rule_and_refuses_a_scenario_without_tele_opera
     lines = result.output.strip().splitlines()
     assert len(lines) == 1 + 3 + 1 and lines[-1].startswith("Υ = ")
     assert float(lines[-1].split()[2].rstrip(",")) > math.sqrt(2.0)
-    for scenario, why in (("planar-fig5", "not a tele-operation scenario"), ("fr3-teleop", "this robot has 7")):
-        bad = runner.invoke(main, ["gains", str(path), "--scenario", scenario])
+    for args, why in ((["--scenario", "planar-fig5"], "not a tele-operation scenario"),
+                      (["--scenario", "fr3-teleop"], "this robot has 7"),
+                      (["--scenario", "planar-teleop", "--set", "teleop.tracker.nftsm.c4=[1.0, 2.0, 3.0]"],
+                       "teleop.tracker.nftsm.c4 needs 1 value or one per joint")):
+        bad = runner.invoke(main, ["gains", str(path), *args])
         assert bad.exit_code == 2 and why in bad.output
         assert len(bad.output.strip().splitlines()) == 1

@@ -223,12 +223,13 @@ class Nftsm:
             if touching:
                 # the goal asks for a contact when it pushes the way the arm does: a contact pushes one way only,
                 # and a goal that pulls the arm off asks for the contact's end, however large it is
-                asked = bool(d.push_goal @ d.push_hat > cfg.ppc.contact_nm * np.linalg.norm(d.push_hat))
+                size = np.linalg.norm(d.push_hat)
+                asked = bool(d.push_goal @ d.push_hat > cfg.ppc.contact_nm * size)
                 err = goal - d.push_hat
                 if not self._touching or d.autonomous != self._autonomous or asked != self._asked:
                     self.funnel.reset(err)  # at a contact onset, the arm's or the goal's, its end, and a switch
                 if cfg.ppc.hybrid:  # along the push, the asked push in the position feedback's (tau - ff) place
-                    u = d.push_hat / np.linalg.norm(d.push_hat)
+                    u = d.push_hat / size
                     tau = tau + u * (u @ (goal - (tau - ff)))
                 tau = tau + c4 * self.funnel.step(err, c4)
             self._asked = asked
