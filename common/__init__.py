@@ -3,7 +3,7 @@
 Imports no node: ``robot_node`` and ``cloud_node`` meet only through these types and packets. The
 pieces sit in rooms, each importing only the ones listed before it:
 
-* ``errors``, ``state_machine``: the error kinds and the table-driven state machine;
+* ``errors``, ``state_machine``, ``linalg``: the error kinds, the table-driven state machine, small solves;
 * ``config.fields``: what a config dataclass is made of (each key's documentation, the value checks);
 * ``control/``: the controller plugins' registry, the observer interface, the task-space references;
 * ``channel/``: the channel passivation schemes (energy, wave) and their PO/PC ports;

@@ -37,4 +37,4 @@ def test_the_success_rate_is_libfrankas_over_the_whole_session(fresh: list[bool]
         assert got == {"overall": 0.0, "worst_window": 0.0, "window_cycles": window}
         return
     worst = np.convolve(f, np.ones(window), "valid").min() / window if f.size >= window else f.mean()
-    assert got["overall"] == f.mean() and got["worst_window"] == worst and rate._ring.size == window
+    assert got["overall"] == f.mean() and got["worst_window"] == worst and len(rate._ring) == window

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from common.linalg import solve as _solve
 from common.physics.pinocchio_model import PinocchioModel
 from common.control.controller import ControllerPlugin, register
 from common.errors import ConfigError
@@ -112,13 +113,15 @@ class CartesianImpedance:
             self.r_ref, self.q_n = rot, q.copy()
         twist = jac @ dq  # [xd; w]
         err, vel_ref = self._err, self._vel_ref
-        err[:3] = x_ref - x
+        np.subtract(x_ref, x, out=err[:3])
         err[3:] = pin.log3(self.r_ref @ rot.T)
         vel_ref[:3] = xd_ref
         damp = self.d6 * (vel_ref - twist)
         tau = jac.T @ (self.k6 * err + damp)
         # null space of the 6-D task: N = I - J^T (J J^T + λ² I)^-1 J, symmetric PSD, eigenvalues in (0, 1]
-        null = self._eye - jac.T @ np.linalg.solve(jac @ jac.T + self._reg, jac)
+        gram = jac @ jac.T
+        gram += self._reg
+        null = self._eye - jac.T @ _solve(gram, jac)
         n_dq = null @ dq
         tau_spring = null @ (self.kn * (self.q_n - q))
         # tank: refilled by the null-space damper (power dn dq^T N dq >= 0), drained by the spring's power
@@ -132,7 +135,9 @@ class CartesianImpedance:
         self.x = x
         self.damping_power = float(twist @ (self.d6 * twist))
         self._jac, self._null = jac, null
-        return tau + gamma * tau_spring - self.dn * n_dq
+        tau += gamma * tau_spring
+        tau -= self.dn * n_dq
+        return tau
 
 
 register(ControllerPlugin("cartesian_impedance", CartesianImpedanceConfig, CartesianImpedance.from_config,

@@ -12,6 +12,7 @@ from common.control.controller import DampingMatrix
 from common.errors import ConfigError
 from common.config.fields import doc
 from common.channel.wave_port import WavePort
+from common.linalg import solve
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,7 @@ class WaveCloudSide:
         u = s2b * self.drift.correct(dq_rd / s2b, q_rd, q_c)  # the position channel
         u = self.port.draw(u)
         damping = self.damping
-        dq_c = np.linalg.solve(self.b + damping, s2b * u + self.tau_rest)
+        dq_c = solve(self.b + damping, s2b * u + self.tau_rest)
         self._v = -u - (2.0 / s2b) * (self.tau_rest - damping @ dq_c)  # sqrt(2/b) = 2/sqrt(2b)
         self.port.send(self._v)
         return dq_c

@@ -32,6 +32,7 @@ import numpy as np
 from common.config.fields import doc, positive
 from common.control.dynamics import Arm, Dynamics, ModelKeys
 from common.control.observer import ObserverPlugin, register
+from common.linalg import inv, solve
 
 
 @dataclass(frozen=True)
@@ -82,12 +83,12 @@ class DisturbanceObserver:
             self.gain = M / self.time_constant_s
             self.z = -self.gain @ dq
             return self.tau_hat
-        F = self.gain @ np.linalg.inv(M)
+        F = self.gain @ inv(M)
         # sticking, the dry friction is any torque within its slack: the one that leaves the estimate nearest
         # the torque the step implies (module docstring)
         h = h + np.clip(self.tau_hat - (M @ ddq + h - tau), -slack, slack)
         w = h - tau - self.gain @ dq
-        self.z = np.linalg.solve(self._eye + self.ts * F, self.z + self.ts * (F @ w))
+        self.z = solve(self._eye + self.ts * F, self.z + self.ts * (F @ w))
         self.tau_hat = self.z + self.gain @ dq
         return self.tau_hat
 

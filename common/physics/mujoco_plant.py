@@ -11,6 +11,7 @@ from common.errors import ConfigError
 
 # [N·m] a torque on a limit up to rounding (as torque_bounds() gives it) does not count as the limit biting
 LIMIT_TOL_NM = 1e-9
+_NORM_MARGIN = 1.0 - 1e-12
 
 
 class MujocoPlant:
@@ -47,12 +48,15 @@ class MujocoPlant:
         self.tau_limit = np.abs(m.actuator_ctrlrange[np.argsort(dof_of_actuator)]).min(axis=1)
         # ctrl[i] drives dof dof_of_actuator[i]; None where that is the identity (skip a gather)
         self._order = None if np.array_equal(dof_of_actuator, np.arange(self.n)) else dof_of_actuator
-        self._limit_min = float(self.tau_limit.min())  # a cheap first test in apply()
+        self._torque2_below_all = float(self.tau_limit.min()) ** 2 * _NORM_MARGIN
         self.damping = m.dof_damping.copy()  # viscous D [N·m·s/rad], shape (n,)
         if velocity_limits and len(velocity_limits) != self.n:
             raise ConfigError(f"robot.velocity_limits_rad_s has {len(velocity_limits)} values, "
                               f"the model has {self.n} joints")
         self.velocity_limits = np.asarray(velocity_limits, dtype=float) if velocity_limits else None
+        # [(rad/s)^2, (N·m)^2] squared norms that no joint of a vector below them can reach a limit at (the
+        # margin covers the dot product's rounding): cheap first tests for sense() and apply()
+        self._speed2_below_all = float(self.velocity_limits.min()) ** 2 * _NORM_MARGIN if velocity_limits else 0.0
         self.max_delta = rate_limit * self.ts  # [N·m] per step; 0 = no rate limit
         self.tip_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] == m.site_bodyid[self.site_id]
                           and m.geom_contype[i] | m.geom_conaffinity[i]}
@@ -107,9 +111,12 @@ class MujocoPlant:
         """Compute position- and velocity-dependent quantities at the current state (mj_step1),
         and g(q) for this step's compensation and bounds."""
         mujoco.mj_step1(self.model, self.data)
-        self._g_step = self.gravity().copy()
-        if self.velocity_limits is not None and (np.abs(self.data.qvel) > self.velocity_limits).any():
-            self.velocity_limited_steps += 1
+        self._g_step = self.gravity()  # its buffer: rewritten only at the next sense (at this q until then)
+        if self.velocity_limits is not None:
+            dq = self.data.qvel
+            # below the least limit in norm (one call) is below every limit; else the joints are compared
+            if dq.dot(dq) > self._speed2_below_all and (np.abs(dq) > self.velocity_limits).any():
+                self.velocity_limited_steps += 1
 
     @property
     def q(self) -> np.ndarray:
@@ -129,8 +136,7 @@ class MujocoPlant:
     def gravity(self) -> np.ndarray:
         """g(q) [N·m], shape (n,), at the current position."""
         m, g = self.model, self._gdata
-        g.qpos[:] = self.data.qpos
-        g.qvel[:] = 0.0
+        g.qpos[:] = self.data.qpos  # its velocities stay zero: mj_rne reads the cvel that no mj_comVel set
         mujoco.mj_kinematics(m, g)
         mujoco.mj_comPos(m, g)
         mujoco.mj_rne(m, g, 0, self._g)
@@ -154,7 +160,7 @@ class MujocoPlant:
             self._last_tau = tau
         total = tau + self._g_step
         limit = self.tau_limit
-        if np.abs(total).max() > self._limit_min + LIMIT_TOL_NM and (np.abs(total) > limit + LIMIT_TOL_NM).any():
+        if total.dot(total) > self._torque2_below_all and (np.abs(total) > limit + LIMIT_TOL_NM).any():
             self.saturated_steps += 1
             total = np.minimum(np.maximum(total, -limit), limit)
             tau = total - self._g_step

@@ -7,8 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from common.config.scenario import Scenario
 from common.wire.envelope import Security
 from common.channel import Port
@@ -62,13 +60,13 @@ class SuccessRate:
     def __init__(self, window: int = 100) -> None:
         self.window = window
         self.cycles = self.fresh = 0
-        self._ring = np.zeros(window, dtype=bool)
+        self._ring = bytearray(window)  # 1: that cycle was fresh (a bytearray: cheaper per cycle than numpy)
         self._in_window = 0  # fresh cycles among the last ``window``
         self.worst = window  # the fewest fresh cycles of any full window
 
     def add(self, fresh: bool) -> None:
         i = self.cycles % self.window
-        self._in_window += int(fresh) - int(self._ring[i])
+        self._in_window += fresh - self._ring[i]
         self._ring[i] = fresh
         self.cycles += 1
         self.fresh += fresh

@@ -130,9 +130,8 @@ class Envelope:
         extra = TAG_BYTES if security.mode != "insecure" else 0
         self.max_datagram = HEADER_BYTES + max_payload + extra
         self._tag_bytes = TAG_BYTES if security.mode == "mac" else 0
-        self._own_key = self._session_key(role, session)
-        self._own_aead = self._aead(self._own_key)
-        self._peer_keys: dict[int, tuple[bytes, object]] = {}  # verified peer sessions -> key, AEAD
+        self._own = self._keyed(self._session_key(role, session))
+        self._peers: dict[int, object] = {}  # verified peer sessions -> their keyed MAC state or AEAD
 
     def _session_key(self, role: int, session: int) -> bytes:
         if self.security.key is None:
@@ -140,8 +139,13 @@ class Envelope:
         return hashlib.blake2b(b"tdpa-cloud/v1" + bytes([role]) + session.to_bytes(8, "little"),
                                key=self.security.key, digest_size=32).digest()
 
-    def _aead(self, key: bytes):
-        return _aead_class()(key) if self.security.mode == "encrypt" else None
+    def _keyed(self, key: bytes):
+        """What seals or opens with a session's ``key``: a keyed BLAKE2b state to copy per frame (the key
+        block is compressed once, not per frame), the AEAD, or None when insecure."""
+        mode = self.security.mode
+        if mode == "mac":
+            return hashlib.blake2b(key=key, digest_size=TAG_BYTES)
+        return _aead_class()(key) if mode == "encrypt" else None
 
     def seal(self, payload: bytes, *, seq: int, peer: int) -> bytes:
         """The datagram for ``payload`` with sequence number ``seq``, addressed to peer session ``peer``."""
@@ -149,10 +153,12 @@ class Envelope:
         body_len = len(payload) + (TAG_BYTES if mode == "encrypt" else 0)
         header = _HEADER.pack(VERSION, self._flags, body_len, self.session, peer, seq, self.config)
         if mode == "mac":
-            return header + payload + hashlib.blake2b(header + payload, key=self._own_key,
-                                                      digest_size=TAG_BYTES).digest()
+            mac = self._own.copy()
+            mac.update(header)
+            mac.update(payload)
+            return header + payload + mac.digest()
         if mode == "encrypt":
-            return header + self._own_aead.encrypt(_nonce(seq), payload, header)
+            return header + self._own.encrypt(_nonce(seq), payload, header)
         return header + payload
 
     def open(self, data: bytes) -> Frame | str:
@@ -177,25 +183,26 @@ class Envelope:
         mode = self.security.mode
         if mode == "insecure":
             return Frame(sender, peer, seq, data[HEADER_BYTES:], config)
-        cached = self._peer_keys.get(sender)
-        key, aead = cached if cached else (self._session_key(self.peer_role, sender), None)
-        header = data[:HEADER_BYTES]
+        keyed = self._peers.get(sender)
+        fresh = keyed is None
+        if fresh:
+            keyed = self._keyed(self._session_key(self.peer_role, sender))
         if mode == "mac":
             end = n - TAG_BYTES
-            tag = hashlib.blake2b(data[:end], key=key, digest_size=TAG_BYTES).digest()
-            if not hmac.compare_digest(tag, data[end:]):
+            mac = keyed.copy()
+            mac.update(data[:end])
+            if not hmac.compare_digest(mac.digest(), data[end:]):
                 return "forged"
             payload = data[HEADER_BYTES:end]
         else:
-            aead = aead or self._aead(key)
             try:
-                payload = aead.decrypt(_nonce(seq), data[HEADER_BYTES:], header)
+                payload = keyed.decrypt(_nonce(seq), data[HEADER_BYTES:], data[:HEADER_BYTES])
             except Exception:  # cryptography's InvalidTag: altered, forged or another key
                 return "forged"
-        if not cached:
-            if len(self._peer_keys) >= 16:  # a few restarts' worth; authenticated sessions only
-                self._peer_keys.clear()
-            self._peer_keys[sender] = (key, aead)
+        if fresh:
+            if len(self._peers) >= 16:  # a few restarts' worth; authenticated sessions only
+                self._peers.clear()
+            self._peers[sender] = keyed
         return Frame(sender, peer, seq, payload, config)
 
 

@@ -88,7 +88,7 @@ class Receiver:
         self._retired: deque[int] = deque(maxlen=64)
         self.acked = False
         self.counters = RxCounters()
-        self.last_error = ""
+        self._why: tuple[str, tuple] = ("", ())
         self.mismatch = ""  # what differs from the first peer whose configuration did (empty: none)
         self.refused = False  # the last take dropped a frame of a peer configured otherwise
         self._first_seq = -1
@@ -121,11 +121,11 @@ class Receiver:
                 best = None  # what came before in this batch belongs to the old session
             verdict = self.window.admit(frame.seq)
             if verdict == "replayed":
-                self._drop("replayed", f"seq {frame.seq} seen before")
+                self._drop("replayed", "seq {} seen before", frame.seq)
                 continue
             if verdict != "newest":
                 self._session_stale += 1
-                self._drop("stale", f"seq {frame.seq} older than {self.window.newest}")
+                self._drop("stale", "seq {} older than {}", frame.seq, self.window.newest)
                 continue
             try:
                 pkt = self.decoder.decode(frame.payload)
@@ -144,9 +144,17 @@ class Receiver:
             self.acked = frame.peer == own
         return best
 
-    def _drop(self, reason: str, why: str) -> None:
+    def _drop(self, reason: str, why: str, *args: object) -> None:
+        """Count a datagram dropped for ``reason``; ``why.format(*args)`` says why, formatted only when read
+        (half of a jittered stream's datagrams can arrive stale)."""
         setattr(self.counters, reason, getattr(self.counters, reason) + 1)
-        self.last_error = why
+        self._why = (why, args)
+
+    @property
+    def last_error(self) -> str:
+        """Why the most recent datagram was dropped ("" if none was)."""
+        why, args = self._why
+        return why.format(*args) if args else why
 
     def _new_session(self, sender: int) -> None:
         if self.peer_session:
