@@ -35,11 +35,11 @@ CASES: dict[str, tuple[str, str | None, list[str]]] = {
 }
 
 
-def record(case: str) -> dict[str, np.ndarray]:
-    """The golden figures of one case: ``FIELD/rows``, ``/scale``, ``/sum``, ``/sumabs``, ``/sumsq`` for every
-    logged field."""
+def record(case: str, more: list[str] = ()) -> dict[str, np.ndarray]:
+    """The golden figures of one case (``more``: further overrides): ``FIELD/rows``, ``/scale``, ``/sum``,
+    ``/sumabs``, ``/sumsq`` for every logged field."""
     preset, variant, overrides = CASES[case]
-    arrays = simulate(load_scenario(preset, variant=variant, overrides=[*_SHORT, *overrides])).arrays
+    arrays = simulate(load_scenario(preset, variant=variant, overrides=[*_SHORT, *overrides, *more])).arrays
     out = {}
     for key, col in arrays.items():
         col = np.asarray(col, dtype=float).reshape(len(col), -1)
@@ -49,6 +49,28 @@ def record(case: str) -> dict[str, np.ndarray]:
         out[f"{key}/sumabs"] = np.nansum(np.abs(col), axis=0)
         out[f"{key}/sumsq"] = np.nansum(col * col, axis=0)
         out[f"{key}/scale"] = np.nanmax(np.abs(col), axis=0, initial=0.0)
+    return out
+
+
+def disagreements(new: dict[str, np.ndarray], old: dict[str, np.ndarray]) -> list[str]:
+    """Every figure of ``new`` that is not within ``REL_TOL`` of ``old``'s (both as :func:`record` gives them),
+    with where and by how much; a changed set of fields is one entry."""
+    if sorted(new) != sorted(old):
+        return [f"the log's fields changed: {sorted(set(new) ^ set(old))}"]
+    out = []
+    for key in sorted(new):
+        field, figure = key.rsplit("/", 1)
+        # every value within REL_TOL of its column's largest magnitude bounds what each figure may move
+        scale, sumabs = old[f"{field}/scale"], old[f"{field}/sumabs"]
+        tol = REL_TOL * {"rows": scale, "scale": scale, "sum": sumabs, "sumabs": sumabs,
+                         "sumsq": 2 * scale * sumabs}[figure]
+        a, b = new[key], old[key]
+        if a.shape != b.shape:
+            out.append(f"{key} has shape {a.shape}, the old step's {b.shape}")
+            continue
+        bad = ~((np.abs(a - b) <= tol) | (np.isnan(a) & np.isnan(b)))
+        if bad.any():
+            out.append(f"{key} differs at {np.argwhere(bad)[:3].tolist()}: {a[bad][:3]} against {b[bad][:3]}")
     return out
 
 
