@@ -4,6 +4,7 @@ finishes, in whatever order; the sweep sorts its rows, so they do not depend on 
 
 from __future__ import annotations
 
+import importlib
 import uuid
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -12,6 +13,7 @@ from typing import Any, Callable, Iterator, Protocol, Sequence
 from common.errors import ConfigError, EnvironmentFailure
 
 CONNECT_TIMEOUT_S = 10.0  # how long a Dask client waits for its scheduler
+PROJECT_MODULE = "tdpa.sweep"  # what each Dask worker must import to run a sweep's task
 
 
 class Executor(Protocol):
@@ -66,6 +68,7 @@ class DaskExecutor:
 
         batch = uuid.uuid4().hex  # keys unique on a scheduler that other sweeps share
         with self._client() as client:
+            check_workers(client, PROJECT_MODULE)
             futures = {client.submit(fn, *args, pure=False, key=f"tdpa-run-{batch}-{i}"): i
                        for i, args in enumerate(tasks)}
             for fut in completed(futures, loop=client.loop):
@@ -73,6 +76,20 @@ class DaskExecutor:
 
     def describe(self) -> str:
         return f"on the Dask cluster at {self.scheduler}"
+
+
+def check_workers(client, module: str) -> None:
+    """An EnvironmentFailure naming every worker of ``client``'s cluster that cannot import ``module`` (the project
+    is not installed there), or none at all. ``importlib.import_module`` travels by name, so the check itself needs
+    nothing of the project on the workers."""
+    answers = client.run(importlib.import_module, module, on_error="return")
+    if not answers:
+        raise EnvironmentFailure(f"the Dask cluster at {client.scheduler.address} has no workers")
+    missing = sorted(w for w, got in answers.items() if isinstance(got, BaseException))
+    if missing:
+        why = answers[missing[0]]
+        raise EnvironmentFailure(f"{len(missing)} of {len(answers)} Dask workers cannot import {module} (is tdpa-cloud "
+                                 f"installed there?): {', '.join(missing)}: {type(why).__name__}: {why}")
 
 
 EXECUTORS = ("local", "dask")

@@ -11,6 +11,7 @@ import sys
 import time
 
 
+from common.errors import EnvironmentFailure
 import tdpa.executors
 import tdpa.sweep
 from tdpa.cli import main
@@ -81,3 +82,21 @@ def test_a_bad_executor_combination_or_an_unreachable_scheduler_is_one_line(runn
         assert res.exit_code == 2, (extra, res.output)
         errors = [ln for ln in res.output.splitlines() if ln.startswith("error:")]
         assert len(errors) == 1 and why in errors[0] and "Traceback" not in res.output
+
+
+def test_workers_without_the_project_are_named() -> None:
+    """A worker that cannot import the project is named before any task goes out (here: a module no worker has)."""
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster.scheduler_address, set_as_default=False) as client:
+        tdpa.executors.check_workers(client, tdpa.executors.PROJECT_MODULE)  # the project is there: no error
+        workers = sorted(cluster.scheduler_info["workers"])
+        try:
+            tdpa.executors.check_workers(client, "tdpa_no_such_module")
+        except EnvironmentFailure as exc:
+            message = str(exc)
+        else:
+            raise AssertionError("no error for workers without the module")
+    assert message.startswith("2 of 2 Dask workers cannot import tdpa_no_such_module")
+    assert all(w in message for w in workers) and "ModuleNotFoundError" in message
