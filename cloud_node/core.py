@@ -2,8 +2,9 @@
 
 Per step (docs/ARCHITECTURE.md, "The cloud side, step by step"): hold-last state, running-max peer energy, drift correction
 ``v = dq_rd - K_pos Δq``, admittance PC ``dq_c = v + beta*tau_c,k-1`` (the previous torque, no
-algebraic loop), ``q_c += ts*dq_c``, the controller, the shortage credit for the next step, one
-command packet. The session starts at the first state packet, with ``q_c = q_r``.
+algebraic loop), ``q_c += ts*dq_c``, the controller (on the reference previewed by the measured delay,
+common/control/preview.py), the shortage credit for the next step, one command packet. The session
+starts at the first state packet, with ``q_c = q_r``.
 
 A cloud that gets no fresh state for ``lost_after`` consecutive cycles (the robot's own limit, 20)
 idles: it stops integrating ``q_c`` from a held velocity and stops commanding, until states return.
@@ -40,6 +41,7 @@ from common.config.scenario import Scenario
 from common.wire.envelope import ROLE_CLOUD, Envelope, Security
 from common.channel import SCHEMES, CloudSide, Port
 from common.control.controller import Controller
+from common.control.preview import DelayPreview
 from common.wire.peer_link import PeerLink
 from common.wire.receiver import Receiver
 from common.runtime.records import CloudRecord
@@ -85,7 +87,7 @@ class CloudCore:
 
     def __init__(self, *, n_dof: int, ts_s: float, side: CloudSide, drift: DriftCompensator,
                  controller: Controller, reference, security: Security, session: int, config: bytes,
-                 lost_after: int = 20) -> None:
+                 lost_after: int = 20, preview: DelayPreview | None = None) -> None:
         # the controller has the capabilities the side reads: the scenario checked them when it loaded
         self.n = n_dof
         self.ts = ts_s
@@ -94,6 +96,7 @@ class CloudCore:
         self.drift = drift
         self.controller = controller
         self.reference = reference
+        self.preview = preview or DelayPreview(0.0, 1.0, ts_s)  # how far ahead the controller looks [s]
         self.envelope = Envelope(ROLE_CLOUD, security, session, max_payload=max_payload(MAX_DOF), config=config)
         self.rx = Receiver(n_dof, StatePacket, self.envelope)
         self.robot_session = 0  # the robot session the port's energies belong to
@@ -121,7 +124,8 @@ class CloudCore:
         return cls(n_dof=model.n, ts_s=ts, side=scheme.cloud(t, t.own, model.n, ts, drift), drift=drift,
                    controller=build_controller(scenario.controller, model, ts),
                    reference=build_reference(scenario.reference), security=security, session=session,
-                   config=SharedConfig.of(scenario, model.n).digest(), lost_after=scenario.robot.safe_after_cycles)
+                   config=SharedConfig.of(scenario, model.n).digest(), lost_after=scenario.robot.safe_after_cycles,
+                   preview=DelayPreview(t.preview_gain, t.preview_tau_s, ts))
 
     @property
     def state(self) -> CloudState:
@@ -149,6 +153,8 @@ class CloudCore:
             self.link.fresh(pkt.seq, pkt.t_ns, pkt.echo_t_ns, now_ns)
             if self.rx.peer_session != self.robot_session:
                 self._new_session(now_ns, pkt.q, first=left is CloudState.WAITING)
+            if self.link.rtt_ns >= 0:
+                self.preview.observe(self.link.rtt_ns)
             if self.rx.acked:
                 self.port.receive_peer_energy(pkt.e_in)
         elif self.machine.state is CloudState.ACTIVE and self.link.silent() >= self.lost_after:
@@ -159,8 +165,11 @@ class CloudCore:
         dq_c = self.side.flow(self.dq_rd, self.q_rd, self.q_c, self.tau_c)
         self.q_c = self.q_c + self.ts * dq_c
         self.dq_c = dq_c
-        self.x_ref, xd_ref = self.reference.at((now_ns - self.t0_ns) * 1e-9)
-        self.tau_c = self.controller.compute(self.q_c, dq_c, self.x_ref, xd_ref)
+        t = (now_ns - self.t0_ns) * 1e-9
+        ahead = self.preview.step()
+        self.x_ref, xd_ref = self.reference.at(t)  # the task, as logged
+        target, xd_target = (self.x_ref, xd_ref) if ahead == 0.0 else self.reference.at(t + ahead)
+        self.tau_c = self.controller.compute(self.q_c, dq_c, target, xd_target)
         value = self.side.command(dq_c, self.tau_c, self.controller)
         out = self.envelope.seal(encode(CommandPacket(self.seq, now_ns, self.link.echo_seq, self.link.echo_t_ns,
                                                       self.port.e_in, value)), seq=self.seq, peer=self.robot_session)
@@ -198,6 +207,7 @@ class CloudCore:
             self.side.new_session()
             self.controller.reset()
             self.drift.reset()
+            self.preview.reset()
             self.dq_c = np.zeros(self.n)
             self.tau_c = np.zeros(self.n)
         self.robot_session = self.rx.peer_session

@@ -104,6 +104,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
     ts_ns = int(round(ts * 1e9))
     diverged_reason = ""
     tau = np.zeros(plant.n)  # the torque the motors hold [N·m]
+    applied_min = 0.0  # [J] the lowest passivity margin with the torques the motors applied (E_obs + S + limiter)
     wall0 = time.perf_counter()
     k = 0
     for k in range(steps):
@@ -156,8 +157,11 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
         else:  # every node's record, even of a process that did not step (what it holds), with the session's ports
             rp, cp = _session_ports(robot, cloud, robots, clouds)
             r_rec, c_rec = robot.record(rp), cloud.record(cp)
-        recorder.row(k * ts, k * ts, PlantRecord.of(plant, q, dq, tau, x_r, tau_hat), r_rec, c_rec,
-                     E_obs=rp.energy + cp.energy)
+        e_obs = rp.energy + cp.energy
+        recorder.row(k * ts, k * ts, PlantRecord.of(plant, q, dq, tau, x_r, tau_hat), r_rec, c_rec, E_obs=e_obs)
+        # the passivity margin with the books' one blind spot booked: what the limits after the PC (the torque-rate
+        # limiter) changed at the robot's port
+        applied_min = min(applied_min, e_obs + rp.shortage + cp.shortage + plant.limiter_energy)
         recorder.due()
         if on_step is not None:
             on_step(k, robot, cloud)
@@ -173,7 +177,7 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
                               surface_z=scenario.reference.center[2] if scenario.reference.kind == "circle" else None)
         for rows in chunks(arrays):  # in bounded memory: a streamed log is read back a chunk at a time
             stats.add(rows)
-        tracking = stats.result()
+        tracking = {**stats.result(), "energy_applied_min_J": applied_min}
     summary: dict[str, Any] = {
         "scenario": sc.name,
         "variant": scenario.variant,

@@ -31,7 +31,8 @@ COLUMNS = ["network", "rtt_ms", "variant", "scheme", "seed", "mse_m2", "mse_3d_m
            "alpha_max", "beta_max", "max_drift_rad", "final_drift_rad", "stable", "passivity_ok", "diverged",
            "sim_time_s", "realtime_factor", "contact_force_mean_N", "contact_fraction", "on_surface_fraction",
            "pc_robot_active_frac", "pc_cloud_active_frac", "torque_saturated_steps",
-           "torque_rate_limited_steps", "velocity_limited_steps", "shortage_J", "energy_obs_min_J"]
+           "torque_rate_limited_steps", "velocity_limited_steps", "shortage_J", "energy_obs_min_J",
+           "energy_applied_min_J", "limiter_energy_min_J"]
 # a tele-operation run's row (tdpa/teleop_report.py): its switches, errors and PC activity per mode
 TELEOP_COLUMNS = ["network", "rtt_ms", "baseline", "variant", "scheme", "seed", "stable", "passivity_ok", "diverged",
                   "requests", "slave_switches", "acks", "teleop_rms_rad", "teleop_tracking_rms_rad",

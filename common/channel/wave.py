@@ -3,16 +3,20 @@ docs/WAVE.md)."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from common.channel import Scheme, register
 from common.control.controller import DampingMatrix
-from common.errors import ConfigError
-from common.config.fields import doc
+from common.errors import ConfigError, LocalError
+from common.config.fields import choice, doc, one_of
 from common.channel.wave_port import WavePort
 from common.linalg import solve
+
+
+IMPEDANCES: tuple[str, ...] = ("fixed", "auto")
 
 
 @dataclass(frozen=True)
@@ -20,18 +24,42 @@ class WaveConfig:
     """The wave scheme's own keys (common/channel/wave.py): the wave impedance and Remark 1's delay-rate bound."""
 
     b: tuple[float, ...] = field(default=(5.0,), metadata=doc(
-        "N·m·s/rad", "one or more values > 0; 1 value or one per joint", "The wave impedance b."))
+        "N·m·s/rad", "one or more values > 0; 1 value or one per joint (auto: 1 value, per √(kg·m²))",
+        "The wave impedance b; with impedance = auto, its scale: joint i gets b·√M_ii."))
+    impedance: str = field(default="fixed", metadata=doc(
+        "—", one_of(IMPEDANCES), "\"fixed\": b as given; \"auto\": b·√M_ii per joint, M_ii the joint inertia at the "
+        "start pose (armature included), as a characteristic impedance √(k·m) at one stiffness k = b² grows with "
+        "the inertia (docs/WAVE.md)."))
     delay_rate_bound: float = field(default=0.0, metadata=doc(
         "—", "[0, 1)", "Remark 1's d̄: a static gain sqrt(1 - d̄) on incoming waves."))
+    # the joints' inertias M_ii at the start pose [kg·m²], filled in when the scenario loads (impedance = auto)
+    joint_inertia: tuple[float, ...] = field(default=(), metadata={"derived": True})
 
     def __post_init__(self) -> None:
         if not self.b or any(not b > 0 for b in self.b):
             raise ConfigError(f"b = {list(self.b)} must be one or more values > 0 [N·m·s/rad]")
+        choice(self.impedance, IMPEDANCES, "impedance")
+        if self.impedance == "auto" and len(self.b) != 1:
+            raise ConfigError(f"b = {list(self.b)}: impedance = auto takes one value, the scale per √(kg·m²)")
         if not 0.0 <= self.delay_rate_bound < 1.0:
             raise ConfigError(f"delay_rate_bound = {self.delay_rate_bound} must lie in [0, 1) (Remark 1)")
 
+    @property
+    def needs_start_inertia(self) -> bool:
+        """Its impedance is computed from the joints' inertias at the start pose (:meth:`with_start_inertia`)."""
+        return self.impedance == "auto"
+
+    def with_start_inertia(self, inertia: np.ndarray) -> "WaveConfig":
+        """This config with the joints' inertias M_ii [kg·m²], shape (n,), at the start pose."""
+        return dataclasses.replace(self, joint_inertia=tuple(float(m) for m in inertia))
+
     def wave_impedance(self, n: int) -> np.ndarray:
         """b [N·m·s/rad], shape (n,)."""
+        if self.impedance == "auto":
+            if len(self.joint_inertia) != n:
+                raise LocalError(f"tdpa.wave.impedance = auto needs the {n} joints' inertias, got "
+                                 f"{len(self.joint_inertia)} (Scenario fills them in at load)")
+            return self.b[0] * np.sqrt(np.asarray(self.joint_inertia))
         if len(self.b) not in (1, n):
             raise ConfigError(f"tdpa.wave.b needs 1 or {n} values, got {len(self.b)}")
         return np.broadcast_to(np.asarray(self.b, dtype=float), (n,)).copy()

@@ -63,8 +63,10 @@ def build(cls: type, data: Mapping[str, Any], *, prefix: str = "") -> Any:
 
 
 def _keys(cls: type) -> list[str]:
-    """The keys of a table of ``cls``: its fields but ``source`` and the plugins' (built by from_table)."""
-    return [f.name for f in dataclasses.fields(cls) if f.name != "source" and not f.metadata.get("plugins")]
+    """The keys of a table of ``cls``: its fields but ``source``, the plugins' (built by from_table) and the derived
+    ones (filled in when the scenario loads, e.g. the wave scheme's joint inertias)."""
+    return [f.name for f in dataclasses.fields(cls) if f.name != "source" and not f.metadata.get("plugins")
+            and not f.metadata.get("derived")]
 
 
 def _build_fields(cls: type, data: Mapping[str, Any], *, prefix: str, **built: Any) -> Any:

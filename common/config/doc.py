@@ -54,7 +54,7 @@ def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = F
     groups: dict[tuple[type, bool], list[str]] = {}
     for f in dataclasses.fields(cls):
         # source: where the scenario came from; plugins: the plugins' configs, in tables of their own
-        if f.name == "source" or f.metadata.get("plugins"):
+        if f.name == "source" or f.metadata.get("plugins") or f.metadata.get("derived"):
             continue
         sub, sub_array = _sub_table(hints[f.name])
         if sub is None:
@@ -74,7 +74,7 @@ def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = F
 def _plugin_tables(paths: tuple[str, ...], config: type, when: str) -> list[Table]:
     """A plugin's keys at ``paths`` (under the condition ``when``), then each table it nests ([teleop.tracker.ppc])."""
     hints = typing.get_type_hints(config)
-    fields = dataclasses.fields(config)
+    fields = [f for f in dataclasses.fields(config) if not f.metadata.get("derived")]  # derived: not a key
     nested = [f for f in fields if dataclasses.is_dataclass(hints[f.name])]
     out = [Table(paths, False, config, tuple(f for f in fields if f not in nested),
                  (inspect.cleandoc(config.__doc__),), when)]
@@ -124,9 +124,10 @@ def _key_rows(table: Table) -> list[str]:
 
 
 def _variant_rows() -> list[str]:
-    switches = list(VARIANT_SETTINGS[VARIANTS[0]])
+    switches = list(dict.fromkeys(k for v in VARIANTS for k in VARIANT_SETTINGS[v]))  # every switch, in order
     rows = [_row(["variant", *(f"tdpa.{k}" for k in switches)]), _row(["---"] * (len(switches) + 1))]
-    rows += [_row([f"`{_toml(v)}`", *(_toml(VARIANT_SETTINGS[v][k]) for k in switches)]) for v in VARIANTS]
+    rows += [_row([f"`{_toml(v)}`", *(_toml(VARIANT_SETTINGS[v][k]) if k in VARIANT_SETTINGS[v] else "—"
+                                      for k in switches)]) for v in VARIANTS]
     return rows
 
 

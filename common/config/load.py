@@ -80,6 +80,19 @@ def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: l
             _set(tree, key, value)
     if seed is not None:
         _set(tree, ["scenario", "seed"], seed)
-    scenario = dataclasses.replace(build(Scenario, tree), source=str(path))
+    scenario = with_start_inertia(dataclasses.replace(build(Scenario, tree), source=str(path)))
     scenario.check_models()
     return scenario
+
+
+def with_start_inertia(scenario: Scenario) -> Scenario:
+    """``scenario`` with its selected channel scheme's joint inertias at the start pose filled in, if the scheme
+    asks for them (the wave scheme's ``impedance = auto``): from the robot's scene, as MuJoCo starts it."""
+    own = scenario.tdpa.own
+    if not getattr(own, "needs_start_inertia", False):
+        return scenario
+    from common.physics.mujoco_plant import MujocoPlant
+
+    own = own.with_start_inertia(MujocoPlant.from_scenario(scenario).joint_inertia())
+    params = tuple((name, own if name == scenario.tdpa.scheme else cfg) for name, cfg in scenario.tdpa.params)
+    return dataclasses.replace(scenario, tdpa=dataclasses.replace(scenario.tdpa, params=params))

@@ -15,15 +15,20 @@ import numpy as np
 from common.errors import ConfigError, LocalError
 from common.channel import SCHEMES as CHANNEL_SCHEMES
 from common.config.build import _build_fields, _coerce, _keys, _unknown_key
-from common.config.fields import choice, doc, one_of
+from common.config.fields import choice, doc, one_of, positive
 
-VARIANTS: tuple[str, ...] = ("no-tdpa", "baseline", "modified")
+VARIANTS: tuple[str, ...] = ("no-tdpa", "baseline", "modified", "long-delay")
 # What each variant sets below [tdpa], a scheme's own switch by its subtable ("energy.shortage": only
 # a run of that scheme compares it, TdpaSection.setting). The framework before the paper is "baseline".
-VARIANT_SETTINGS: dict[str, dict[str, bool]] = {
-    "no-tdpa": {"enabled": False, "drift_compensation": False, "energy.shortage": False},
-    "baseline": {"enabled": True, "drift_compensation": False, "energy.shortage": False},
-    "modified": {"enabled": True, "drift_compensation": True, "energy.shortage": True},
+# "long-delay" is ours, for long and varying delays (docs/EXPERIMENTS.md, "Long delays"): the wave scheme's
+# plain waves with a per-joint impedance from the joint inertia, and the cloud's reference previewed by the
+# measured one-way delay.
+VARIANT_SETTINGS: dict[str, dict[str, Any]] = {
+    "no-tdpa": {"enabled": False, "drift_compensation": False, "energy.shortage": False, "preview_gain": 0.0},
+    "baseline": {"enabled": True, "drift_compensation": False, "energy.shortage": False, "preview_gain": 0.0},
+    "modified": {"enabled": True, "drift_compensation": True, "energy.shortage": True, "preview_gain": 0.0},
+    "long-delay": {"scheme": "wave", "enabled": True, "drift_compensation": False, "energy.shortage": False,
+                   "preview_gain": 1.0, "wave.impedance": "auto", "wave.b": (15.0,)},
 }
 CUSTOM = "custom"  # what a run reports whose switches match no variant; never a variant to choose
 SCHEMES: tuple[str, ...] = tuple(CHANNEL_SCHEMES)  # the registered channel schemes (common/channel/)
@@ -50,6 +55,11 @@ class TdpaSection:
     k_pos: tuple[Any, ...] = field(default=(5.0,), metadata=doc(
         "1/s", "a number, a list (diagonal) or a square list of lists, 1 or n per side; with drift_compensation "
         "I - ts*K_pos must be Schur (diagonal: 0 < k < 2/ts)", "The drift gain K_pos."))
+    preview_gain: float = field(default=0.0, metadata=doc(
+        "—", ">= 0, finite", "The cloud's reference preview: its controller tracks x_ref(t + gain × RTT/2), the "
+        "round trip it measures (common/control/preview.py); 1: by the one-way delay, 0: none."))
+    preview_tau_s: float = field(default=0.5, metadata=doc(
+        "s", "> 0, finite", "Time constant of the preview's low-pass on the measured delay."))
     # (scheme name, its config) for every registered scheme, in registry order; a tuple keeps it hashable
     params: tuple[tuple[str, Any], ...] = field(default=(), metadata={"plugins": True})
 
@@ -63,6 +73,8 @@ class TdpaSection:
         # frozen: the one write, at construction; a scheme left out gets its defaults
         object.__setattr__(self, "params", tuple((name, given[name] if name in given else s.config())
                                                  for name, s in CHANNEL_SCHEMES.items()))
+        positive(self.preview_gain, "preview_gain", allow_zero=True)
+        positive(self.preview_tau_s, "preview_tau_s")
         rows = [r if isinstance(r, tuple) else None for r in self.k_pos]
         if any(r is not None for r in rows) and (any(r is None for r in rows) or any(len(r) != len(rows) for r in rows)):
             raise ConfigError("k_pos must be a scalar, a list (diagonal) or a square list of lists")
@@ -130,10 +142,12 @@ class TdpaSection:
 
 def variant_of(tdpa: TdpaSection) -> str:
     """The variant whose switches (VARIANT_SETTINGS) ``tdpa`` has, else ``CUSTOM``: [tdpa]'s own, and of
-    the schemes' switches only the selected scheme's (a wave run has no shortage augmentation)."""
+    the schemes' switches only the selected scheme's (a wave run has no shortage augmentation). Of two that
+    match, the one that sets more (an energy run of ``long-delay`` also has ``baseline``'s switches)."""
     def applies(path: str) -> bool:
         scheme = path.rpartition(".")[0]
         return not scheme or scheme == tdpa.scheme
 
-    return next((v for v in VARIANTS if all(tdpa.setting(k) == on for k, on in VARIANT_SETTINGS[v].items()
-                                            if applies(k))), CUSTOM)
+    matching = [v for v in VARIANTS if all(tdpa.setting(k) == on for k, on in VARIANT_SETTINGS[v].items()
+                                           if applies(k))]
+    return max(matching, key=lambda v: sum(map(applies, VARIANT_SETTINGS[v])), default=CUSTOM)

@@ -142,6 +142,12 @@ class MujocoPlant:
         mujoco.mj_rne(m, g, 0, self._g)
         return self._g
 
+    def joint_inertia(self) -> np.ndarray:
+        """The diagonal of the mass matrix at the current position, armature included [kg·m²], shape (n,)."""
+        full = np.zeros((self.n, self.n))
+        mujoco.mj_fullM(self.model, self.data, full)
+        return np.diag(full).copy()
+
     def torque_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """The torques without gravity [N·m] the actuators can apply at this step (after ``sense()``):
         (lo, hi), shape (n,) each, the torque limits less g(q). :meth:`apply` passes a torque in

@@ -1,0 +1,93 @@
+"""The long-delay pieces (docs/EXPERIMENTS.md, "Long delays"): the cloud's reference preview by the measured delay,
+the wave impedance from the joint inertia, and the ``long-delay`` variant that combines them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from common.config.load import load_scenario
+from common.control.preview import MAX_RATE, DelayPreview
+from common.errors import ConfigError
+from common.physics.mujoco_plant import MujocoPlant
+from common.wire.shared_config import SharedConfig
+from tdpa.lockstep import simulate
+
+TS = 1e-3
+
+
+def test_the_preview_follows_half_the_round_trip_low_passed_and_rate_limited() -> None:
+    p = DelayPreview(1.0, 0.5, TS)
+    assert p.step() == 0.0  # nothing measured: no preview
+    p.observe(200_000_000)  # 200 ms round trip: 100 ms one way
+    path = [p.step() for _ in range(5000)]
+    steps = np.diff([0.0, *path])
+    assert (steps >= 0).all() and steps.max() <= MAX_RATE * TS + 1e-15  # toward the target, never faster
+    assert math.isclose(path[-1], 0.1, rel_tol=1e-4)  # ten time constants
+    assert abs(path[499] - 0.1 * (1 - math.exp(-1))) < 0.005  # one time constant: 63 % of the way
+    p.observe(4_000_000_000)  # a jump to 2 s one way: followed at MAX_RATE at most
+    assert math.isclose(p.step() - path[-1], MAX_RATE * TS)
+    p.reset()
+    assert p.step() == 0.0
+    half = DelayPreview(0.5, 0.01, TS)
+    half.observe(200_000_000)
+    assert math.isclose([half.step() for _ in range(3000)][-1], 0.05)
+
+
+def test_the_preview_keys_are_checked() -> None:
+    for key, value, message in (("preview_gain", -1, "preview_gain = -1.0 must be >= 0"),
+                                ("preview_tau_s", 0, "preview_tau_s = 0.0 must be > 0")):
+        with pytest.raises(ConfigError, match=message):
+            load_scenario("fr3-circle", overrides=[f"tdpa.{key}={value}"])
+
+
+def _short(*sets: str, rtt_ms: float = 160.0):
+    return load_scenario("fr3-circle", overrides=[
+        "scenario.duration_s=3", "scenario.evaluation_start_s=1", *sets,
+        *(f"netem.{d}.delay_ms={rtt_ms / 2}" for d in ("up", "down"))])
+
+
+def test_the_controller_tracks_ahead_while_the_log_keeps_the_task() -> None:
+    plain = simulate(_short("tdpa.scheme=wave"))
+    ahead = simulate(_short("tdpa.scheme=wave", "tdpa.preview_gain=1"))
+    # the logged reference is the task at the cloud's session time in both runs
+    np.testing.assert_array_equal(plain.arrays["x_ref"], ahead.arrays["x_ref"])
+    # the torques differ once a round trip was measured, and the previewed run tracks the task better
+    assert not np.array_equal(plain.arrays["tau_c"], ahead.arrays["tau_c"])
+    assert ahead.summary["mse_m2"] < 0.85 * plain.summary["mse_m2"]  # (measured: 0.75)
+
+
+@pytest.mark.parametrize("gain", [1.0, 3.0])
+def test_any_preview_keeps_the_channel_passive_under_a_varying_delay(gain: float) -> None:
+    """The preview moves only the controller's reference: a wrong one (3 times the delay) leaves the TDPA passive."""
+    spec = "preset 200±100ms loss 3%"
+    sc = load_scenario("fr3-circle", variant="long-delay", overrides=[
+        "scenario.duration_s=6", "scenario.evaluation_start_s=2", f"tdpa.preview_gain={gain}",
+        f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}"])
+    s = simulate(sc).summary
+    assert s["stable"] and s["passivity_ok"] and s["energy_obs_min_J"] >= -1e-9
+
+
+def test_the_auto_impedance_is_b_times_the_root_of_each_joints_inertia_at_the_start() -> None:
+    sc = load_scenario("fr3-circle", overrides=["tdpa.scheme=wave", "tdpa.wave.impedance='auto'", "tdpa.wave.b=15"])
+    inertia = MujocoPlant.from_scenario(sc).joint_inertia()
+    np.testing.assert_allclose(sc.tdpa.own.wave_impedance(7), 15 * np.sqrt(inertia), rtol=1e-12)
+    assert inertia[:4].min() > 1.0 > 0.2 > inertia[4:].max()  # shoulder and elbow against the wrist
+    # the impedance both nodes transform with is in the digest: a fixed b of the same scale is another channel
+    fixed = load_scenario("fr3-circle", overrides=["tdpa.scheme=wave", "tdpa.wave.b=15"])
+    assert SharedConfig.of(sc, 7).digest() != SharedConfig.of(fixed, 7).digest()
+    with pytest.raises(ConfigError, match=r"impedance = auto takes one value"):
+        load_scenario("fr3-circle", overrides=["tdpa.wave.impedance='auto'", "tdpa.wave.b=[15, 10]"])
+    with pytest.raises(ConfigError, match="tdpa.wave.impedance = 'matched' is not valid"):
+        load_scenario("fr3-circle", overrides=["tdpa.wave.impedance='matched'"])
+
+
+def test_the_long_delay_variant_names_what_ran() -> None:
+    sc = load_scenario("fr3-circle", variant="long-delay")
+    assert sc.variant == "long-delay" and sc.tdpa.scheme == "wave" and sc.tdpa.preview_gain == 1.0
+    assert sc.tdpa.own.impedance == "auto" and len(sc.tdpa.own.joint_inertia) == 7
+    # on another scheme its switches are no variant's: custom, not the baseline it otherwise resembles
+    assert load_scenario("fr3-circle", variant="long-delay", overrides=["tdpa.scheme=energy"]).variant == "custom"
+    assert load_scenario("fr3-circle", variant="baseline", overrides=["tdpa.preview_gain=1"]).variant == "custom"
