@@ -91,6 +91,7 @@ class RobotCore:
         self.n = n_dof
         self.ts = ts_s
         self.side = side
+        self.bounds = getattr(side, "bounds", "torque")  # the box of torques its step wants (RobotSide.bounds)
         self.port = side.port
         self.safe_damping = np.broadcast_to(np.asarray(safe_damping, dtype=float), (n_dof,)).copy()
         self.safe_after = safe_after

@@ -138,7 +138,7 @@ def run_robot(scenario: Scenario, *, bind: tuple[str, int], peer: tuple[str, int
                 step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_int=tau_int, tau_ext_hat=tau_hat,
                                  comp=observer.compensation())
             else:
-                step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_bounds=plant.torque_bounds())
+                step = core.step(now_ns=now, inbox=inbox, q=q, dq=dq, tau_bounds=plant.bounds(core.bounds))
             for data in step.outbox:
                 endpoint.send(data)
             speed = math.sqrt(dq.dot(dq))

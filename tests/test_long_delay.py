@@ -91,3 +91,36 @@ def test_the_long_delay_variant_names_what_ran() -> None:
     # on another scheme its switches are no variant's: custom, not the baseline it otherwise resembles
     assert load_scenario("fr3-circle", variant="long-delay", overrides=["tdpa.scheme=energy"]).variant == "custom"
     assert load_scenario("fr3-circle", variant="baseline", overrides=["tdpa.preview_gain=1"]).variant == "custom"
+
+
+def test_the_command_box_is_what_the_plant_applies() -> None:
+    """Any command ends as its clip to the box: the rate limit's window within the torque limits."""
+    plant = MujocoPlant.from_scenario(load_scenario("fr3-circle"))
+    rng = np.random.default_rng(0)
+    clipped = 0
+    for k in range(200):
+        plant.sense()
+        lo, hi = plant.command_box()
+        tau = rng.normal(0.0, 3.0 if k % 2 else 0.3, plant.n)  # big jumps and small moves in turn
+        expected = np.minimum(np.maximum(tau, lo), hi)
+        clipped += int((expected != tau).any())
+        plant.apply(tau)
+        np.testing.assert_allclose(plant.applied, expected, rtol=0, atol=1e-9)
+    assert 50 < clipped < 200
+
+
+def _sine(*sets: str, seconds: float = 6.0):
+    spec = "preset 100±50ms loss 3%"
+    return load_scenario("fr3-circle", variant="long-delay", overrides=[
+        f"scenario.duration_s={seconds}", "scenario.evaluation_start_s=2", *sets,
+        f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}"])
+
+
+def test_a_rate_aware_robot_books_the_torque_its_motors_apply() -> None:
+    """With it the plant never changes what the robot commands, so the books are the applied torques' and the
+    margin recomputed with them stays >= 0; without it the rate limiter releases energy the books miss."""
+    aware = simulate(_sine()).summary
+    assert aware["stable"] and aware["passivity_ok"]
+    assert aware["robot"]["limiter_energy_min_J"] >= -1e-12 and aware["energy_applied_min_J"] >= -1e-9
+    blind = simulate(_sine("tdpa.wave.rate_aware=false")).summary
+    assert blind["passivity_ok"] and blind["energy_applied_min_J"] < -0.01

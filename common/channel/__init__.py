@@ -62,6 +62,9 @@ class Port(Protocol):
 class RobotSide(Protocol):
     port: Port
     tau_d: np.ndarray  # the command before the PC [N·m], shape (n,)
+    # the box ``step`` gets as tau_bounds: "torque", the torque limits, or "command", what the motors will apply
+    # after the rate limit too (common.physics.mujoco_plant.MujocoPlant.bounds); a side without it gets "torque"
+    bounds: str
 
     def receive(self, value: np.ndarray, e_in: float) -> None:
         """The newest command's vector, shape (n,), and the cloud's cumulative input energy [J]."""

@@ -46,6 +46,8 @@ class EnergyRobotSide:
     = eta ts D, shape (n,)). Given the actuators' bounds, the observer books ``clip(tau_d)`` and the PC
     stays within them. The state packet carries dq_r."""
 
+    bounds = "torque"  # its PC stays within the torque limits; the rate limit acts after it (docs/ARCHITECTURE.md)
+
     def __init__(self, port: PassivityPort, shortage_weights: np.ndarray) -> None:
         self.port = port
         self.shortage_weights = shortage_weights

@@ -32,6 +32,9 @@ class WaveConfig:
         "the inertia (docs/WAVE.md)."))
     delay_rate_bound: float = field(default=0.0, metadata=doc(
         "—", "[0, 1)", "Remark 1's d̄: a static gain sqrt(1 - d̄) on incoming waves."))
+    rate_aware: bool = field(default=False, metadata=doc(
+        "—", "true, false", "The robot books the wave its motors will deliver: the torque after the torque-rate "
+        "and torque limits, not the one it commands (docs/WAVE.md)."))
     # the joints' inertias M_ii at the start pose [kg·m²], filled in when the scenario loads (impedance = auto)
     joint_inertia: tuple[float, ...] = field(default=(), metadata={"derived": True})
 
@@ -69,10 +72,14 @@ class WaveRobotSide:
     """The command carries the wave v, the state the wave u in the place of dq: per step v is drawn
     through the wave PC, ``tau_r = -b dq - sqrt(2b) v`` and ``u = sqrt(2b) dq + v``. Outside ``active``
     the robot sends u = 0: a wave with energy the robot does not back would be energy from nothing.
-    b [N·m·s/rad], shape (n,)."""
+    b [N·m·s/rad], shape (n,). ``rate_aware``: given the box of torques the motors will apply this step
+    (``bounds = "command"``), the torque is clipped to it and the wave it delivers,
+    ``v = -(tau + b dq) / sqrt(2b)``, is the one booked and sent back in u."""
 
-    def __init__(self, port: WavePort, b: np.ndarray) -> None:
+    def __init__(self, port: WavePort, b: np.ndarray, *, rate_aware: bool = False) -> None:
         self.port = port
+        self.bounds = "command" if rate_aware else "torque"  # the box it asks the plant for (RobotSide.bounds)
+        self.rate_aware = rate_aware
         self.b = b
         self.sqrt2b = np.sqrt(2.0 * b)
         self.wave_v = np.zeros(b.shape[0])  # the last received wave
@@ -89,6 +96,12 @@ class WaveRobotSide:
         v = port.draw(self.wave_v)
         self.tau_d = -self.b * dq - self.sqrt2b * self.wave_v
         tau_r = -self.b * dq - self.sqrt2b * v
+        if self.rate_aware and tau_bounds is not None:
+            applied = np.minimum(np.maximum(tau_r, tau_bounds[0]), tau_bounds[1])
+            if (applied != tau_r).any():  # the motors cannot follow: book and answer the wave they deliver
+                delivered = -(applied + self.b * dq) / self.sqrt2b
+                port.rebook(v, delivered)
+                v, tau_r = delivered, applied
         flow = self.sqrt2b * dq + v
         port.send(flow)
         return tau_r, flow
@@ -145,7 +158,8 @@ register(Scheme(
     "wave",
     config=WaveConfig,
     robot=lambda t, own, n, ts, damping: WaveRobotSide(
-        WavePort(ts, enabled=t.enabled, delay_rate_bound=own.delay_rate_bound), own.wave_impedance(n)),
+        WavePort(ts, enabled=t.enabled, delay_rate_bound=own.delay_rate_bound), own.wave_impedance(n),
+        rate_aware=own.rate_aware),
     cloud=lambda t, own, n, ts, drift: WaveCloudSide(
         WavePort(ts, enabled=t.enabled, delay_rate_bound=own.delay_rate_bound), drift, own.wave_impedance(n)),
     drift_method=lambda own: "position",  # its drift correction is the position channel

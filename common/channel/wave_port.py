@@ -106,6 +106,22 @@ class WavePort:
             self.w_min = self.w_min_acting = self.w
         return x
 
+    def rebook(self, drawn: np.ndarray, used: np.ndarray) -> None:
+        """The wave this step actually drew is ``used``, not the ``drawn`` that :meth:`draw` gave [sqrt(W)], shape
+        (n,): the motors could not apply the torque ``drawn`` asks (the robot's rate limit). Less energy is
+        booked as held back (``e_diss``); more as drawn (``e_out``), a deficit the next steps' draws repay
+        (``limited_steps``)."""
+        extra = 0.5 * self.ts * (float(used.dot(used)) - float(drawn.dot(drawn)))
+        if extra > 0.0:
+            self.e_out += extra
+            self.limited_steps += 1
+        else:
+            self.e_diss -= extra
+        self.w = self.e_peer - (self.e_out - self.e_diss)
+        if self.w < self.w_min:
+            self.w_min = self.w_min_acting = self.w
+        self.limited_deficit_max = max(self.limited_deficit_max, -self.w)
+
     @property
     def energy(self) -> float:
         """This side's share of the channel's energy, ``e_in - e_out + e_diss`` [J]."""

@@ -21,14 +21,14 @@ VARIANTS: tuple[str, ...] = ("no-tdpa", "baseline", "modified", "long-delay")
 # What each variant sets below [tdpa], a scheme's own switch by its subtable ("energy.shortage": only
 # a run of that scheme compares it, TdpaSection.setting). The framework before the paper is "baseline".
 # "long-delay" is ours, for long and varying delays (docs/EXPERIMENTS.md, "Long delays"): the wave scheme's
-# plain waves with a per-joint impedance from the joint inertia, and the cloud's reference previewed by the
-# measured one-way delay.
+# plain waves with a per-joint impedance from the joint inertia, booked with the torques the motors apply, and
+# the cloud's reference previewed by the measured one-way delay.
 VARIANT_SETTINGS: dict[str, dict[str, Any]] = {
     "no-tdpa": {"enabled": False, "drift_compensation": False, "energy.shortage": False, "preview_gain": 0.0},
     "baseline": {"enabled": True, "drift_compensation": False, "energy.shortage": False, "preview_gain": 0.0},
     "modified": {"enabled": True, "drift_compensation": True, "energy.shortage": True, "preview_gain": 0.0},
     "long-delay": {"scheme": "wave", "enabled": True, "drift_compensation": False, "energy.shortage": False,
-                   "preview_gain": 1.0, "wave.impedance": "auto", "wave.b": (15.0,)},
+                   "preview_gain": 1.0, "wave.impedance": "auto", "wave.b": (15.0,), "wave.rate_aware": True},
 }
 CUSTOM = "custom"  # what a run reports whose switches match no variant; never a variant to choose
 SCHEMES: tuple[str, ...] = tuple(CHANNEL_SCHEMES)  # the registered channel schemes (common/channel/)

@@ -155,6 +155,22 @@ class MujocoPlant:
         effect on the energy is ``limiter_energy``)."""
         return -self.tau_limit - self._g_step, self.tau_limit - self._g_step
 
+    def command_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """The torques without gravity [N·m] the motors will actually apply this step (after ``sense()``): (lo, hi),
+        shape (n,) each. :meth:`apply` turns any command into its clip to this box: the rate limit's window
+        around the last step's torque, within :meth:`torque_bounds` (a window beyond them collapses onto the
+        nearer bound, as the rate limit then the torque limit do in turn)."""
+        lo, hi = self.torque_bounds()
+        if not self.max_delta:
+            return lo, hi
+        last = self._last_tau
+        return np.minimum(np.maximum(last - self.max_delta, lo), hi), np.minimum(np.maximum(last + self.max_delta, lo), hi)
+
+    def bounds(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
+        """The box a channel scheme's robot side asks for (``RobotSide.bounds``): ``torque``, the torque limits
+        (:meth:`torque_bounds`), or ``command``, what the motors will apply (:meth:`command_box`)."""
+        return self.command_box() if kind == "command" else self.torque_bounds()
+
     def apply(self, tau: np.ndarray) -> None:
         """Command ``tau`` [N·m] (without gravity) plus gravity compensation and integrate (mj_step2)."""
         commanded = tau
