@@ -131,7 +131,8 @@ def simulate(scenario: Scenario, *, up: LinkModel | None = None, down: LinkModel
                 else "non-finite robot state"
             break
         if r_state == RUNNING:
-            rs = robot.step(now_ns=now, inbox=down_link.receive(now), q=q, dq=dq, tau_bounds=plant.bounds(robot.bounds))
+            rs = robot.step(now_ns=now, inbox=down_link.receive(now), q=q, dq=dq,
+                            tau_bounds=plant.bounds(robot.bounds))
             for data in rs.outbox:
                 up_link.send(now, data)
             tau = rs.tau

@@ -142,12 +142,10 @@ class TdpaSection:
 
 def variant_of(tdpa: TdpaSection) -> str:
     """The variant whose switches (VARIANT_SETTINGS) ``tdpa`` has, else ``CUSTOM``: [tdpa]'s own, and of
-    the schemes' switches only the selected scheme's (a wave run has no shortage augmentation). Of two that
-    match, the one that sets more (an energy run of ``long-delay`` also has ``baseline``'s switches)."""
+    the schemes' switches only the selected scheme's (a wave run has no shortage augmentation)."""
     def applies(path: str) -> bool:
         scheme = path.rpartition(".")[0]
         return not scheme or scheme == tdpa.scheme
 
-    matching = [v for v in VARIANTS if all(tdpa.setting(k) == on for k, on in VARIANT_SETTINGS[v].items()
-                                           if applies(k))]
-    return max(matching, key=lambda v: sum(map(applies, VARIANT_SETTINGS[v])), default=CUSTOM)
+    return next((v for v in VARIANTS if all(tdpa.setting(k) == on for k, on in VARIANT_SETTINGS[v].items()
+                                            if applies(k))), CUSTOM)

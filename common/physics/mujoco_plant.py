@@ -54,8 +54,8 @@ class MujocoPlant:
             raise ConfigError(f"robot.velocity_limits_rad_s has {len(velocity_limits)} values, "
                               f"the model has {self.n} joints")
         self.velocity_limits = np.asarray(velocity_limits, dtype=float) if velocity_limits else None
-        # [(rad/s)^2, (N·m)^2] squared norms that no joint of a vector below them can reach a limit at (the
-        # margin covers the dot product's rounding): cheap first tests for sense() and apply()
+        # [(rad/s)^2] a squared norm below which no joint reaches its velocity limit (the margin covers the dot
+        # product's rounding): a cheap first test in sense(), as _torque2_below_all [(N·m)^2] is in apply()
         self._speed2_below_all = float(self.velocity_limits.min()) ** 2 * _NORM_MARGIN if velocity_limits else 0.0
         self.max_delta = rate_limit * self.ts  # [N·m] per step; 0 = no rate limit
         self.tip_geoms = {i for i in range(m.ngeom) if m.geom_bodyid[i] == m.site_bodyid[self.site_id]
@@ -163,8 +163,8 @@ class MujocoPlant:
         lo, hi = self.torque_bounds()
         if not self.max_delta:
             return lo, hi
-        last = self._last_tau
-        return np.minimum(np.maximum(last - self.max_delta, lo), hi), np.minimum(np.maximum(last + self.max_delta, lo), hi)
+        last, delta = self._last_tau, self.max_delta
+        return np.minimum(np.maximum(last - delta, lo), hi), np.minimum(np.maximum(last + delta, lo), hi)
 
     def bounds(self, kind: str) -> tuple[np.ndarray, np.ndarray]:
         """The box a channel scheme's robot side asks for (``RobotSide.bounds``): ``torque``, the torque limits
