@@ -12,6 +12,7 @@ from common.errors import ConfigError
 # [N·m] a torque on a limit up to rounding (as torque_bounds() gives it) does not count as the limit biting
 LIMIT_TOL_NM = 1e-9
 _NORM_MARGIN = 1.0 - 1e-12
+_CONTACT_ROWS = int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)  # constraint types from here on are contacts
 
 
 class MujocoPlant:
@@ -213,10 +214,11 @@ class MujocoPlant:
         step, however often asked (the slave core and the log both want it); not to be written to."""
         if self._contact is None:
             m, d = self.model, self.data
-            contact = d.efc_type >= int(mujoco.mjtConstraint.mjCNSTR_CONTACT_FRICTIONLESS)
             self._contact = np.zeros(self.n)
-            if contact.any():
-                mujoco.mj_mulJacTVec(m, d, self._contact, np.where(contact, d.efc_force, 0.0))
+            if d.ncon:  # without contacts there are no contact rows (the common case in free motion)
+                contact = d.efc_type >= _CONTACT_ROWS
+                if contact.any():
+                    mujoco.mj_mulJacTVec(m, d, self._contact, np.where(contact, d.efc_force, 0.0))
         return self._contact
 
     def interaction_torque(self) -> np.ndarray:
