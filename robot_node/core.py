@@ -148,7 +148,7 @@ class RobotCore:
             self.machine.fire(RobotEvent.SILENCE)
             self.events.append({"event": "enter", "cycle": self.cycle, "latency_cycles": self.link.since_fresh})
         if self.machine.state is RobotState.ACTIVE:
-            tau_r, flow = self.side.step(dq, tau_bounds)
+            tau_r, flow = self.side.step(dq, tau_bounds, q)
         else:
             tau_r = -self.safe_damping * dq
             flow = self.side.idle(dq)

@@ -27,9 +27,9 @@ class _Echo:
     def __getattr__(self, name):
         return getattr(self.inner, name)
 
-    def step(self, dq, tau_bounds):
+    def step(self, dq, tau_bounds, q):
         self.steps += 1
-        return self.inner.step(dq, tau_bounds)
+        return self.inner.step(dq, tau_bounds, q)
 
     def flow(self, dq_rd, q_rd, q_c, tau_c):
         self.steps += 1

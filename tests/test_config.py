@@ -37,7 +37,7 @@ def test_planar_preset_has_the_papers_parameters() -> None:
     ("tdpa.wave_b=3", "unknown key 'tdpa.wave_b'; did you mean 'tdpa.wave.b'"),
     ("tdpa.wave.bb=3", r"did you mean 'tdpa.wave.b'\? \(the wave scheme's keys: b, impedance, delay_rate_bound, rate_aware\)"),
     ("tdpa.energy=3", "tdpa.energy must be a table"),
-    ("tdpa.scheme=wav", "did you mean 'wave'.*choose one of: energy, wave"),
+    ("tdpa.scheme=wav", "did you mean 'wave'.*choose one of: energy, setpoint, wave"),
     ("netem.up.dealy_ms=3", "did you mean 'netem.up.delay_ms'"),
     ("tdpaa.eta=0.5", "did you mean 'tdpa'"),
     ("tdpa.energy.drift=positon", "did you mean 'position'.*velocity, position"),

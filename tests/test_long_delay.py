@@ -124,3 +124,21 @@ def test_a_rate_aware_robot_books_the_torque_its_motors_apply() -> None:
     assert aware["robot"]["limiter_energy_min_J"] >= -1e-12 and aware["energy_applied_min_J"] >= -1e-9
     blind = simulate(_sine("tdpa.wave.rate_aware=false")).summary
     assert blind["passivity_ok"] and blind["energy_applied_min_J"] < -0.01
+
+
+def test_the_setpoint_scheme_tracks_at_the_edge_through_any_constant_delay() -> None:
+    """No loop through the network: with its reference previewed by the delay, the robot's own impedance tracks as
+    it does at zero delay; no energy crosses the channel."""
+    def rms(rtt_ms: float, *sets: str) -> float:
+        s = simulate(_short("tdpa.scheme=setpoint", *sets, rtt_ms=rtt_ms)).summary
+        assert s["stable"] and s["passivity_ok"] and s["energy_obs_min_J"] == 0.0 and s["energy_obs_max_J"] == 0.0
+        return math.sqrt(s["mse_m2"])
+    at_zero, late, ahead = rms(0.0), rms(240.0), rms(240.0, "tdpa.preview_gain=1")
+    assert late > 1.3 * at_zero  # without the preview the set-points arrive 120 ms late
+    # (measured 17.4, 32.8 and 19.9 mm: in a 3 s run the preview's low-pass is still settling at t = 1 s)
+    assert abs(ahead - at_zero) < 0.2 * at_zero
+
+
+def test_the_setpoint_scheme_needs_six_joints_and_a_controller_with_a_target() -> None:
+    with pytest.raises(ConfigError, match="tdpa.scheme = setpoint sends x_ref and xd_ref .* this one has 2"):
+        simulate(load_scenario("planar-fig5", overrides=["tdpa.scheme=setpoint", "scenario.duration_s=0.1"]))

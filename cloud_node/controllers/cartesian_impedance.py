@@ -68,7 +68,7 @@ class CartesianImpedance:
     After ``compute``: ``x`` [m], shape (3,); ``damping_power`` [W], the dissipation of the translational
     and rotational dampers (the passivity excess that shortage augmentation may credit, eq. 22);
     ``damping_matrix`` [N·m·s/rad], shape (n, n): ``J^T D_6 J + d_n N``, the torque's linear gain on dq;
-    ``tank`` [J] and ``gamma`` [-] of the posture spring.
+    ``tank`` [J] and ``gamma`` [-] of the posture spring; ``target``: (x_ref [m], xd_ref [m/s]) of that compute.
     """
 
     def __init__(self, model: PinocchioModel, kp: np.ndarray, kd: np.ndarray, *, ko: float, do: float,
@@ -93,6 +93,7 @@ class CartesianImpedance:
         self.q_n: np.ndarray | None = None
         self.x = np.zeros(3)
         self.damping_power = 0.0
+        self.target = (np.zeros(3), np.zeros(3))  # the reference of the last compute (x_ref [m], xd_ref [m/s])
         self._jac, self._null = np.zeros((6, self.model.n)), np.zeros((self.model.n, self.model.n))
 
     @property
@@ -133,6 +134,7 @@ class CartesianImpedance:
         self.tank = min(self.tank_max, max(0.0, budget - self.ts * gamma * drain))
         self.gamma = gamma
         self.x = x
+        self.target = (x_ref, xd_ref)
         self.damping_power = float(twist @ (self.d6 * twist))
         self._jac, self._null = jac, null
         tau += gamma * tau_spring
@@ -141,4 +143,4 @@ class CartesianImpedance:
 
 
 register(ControllerPlugin("cartesian_impedance", CartesianImpedanceConfig, CartesianImpedance.from_config,
-                          provides=("damping_power", "damping_matrix")))
+                          provides=("damping_power", "damping_matrix", "target")))

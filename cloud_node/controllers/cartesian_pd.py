@@ -63,6 +63,7 @@ class CartesianPD:
         """As constructed (the PD law keeps no state besides its last outputs)."""
         self.x = np.zeros(3)
         self.damping_power = 0.0
+        self.target = (np.zeros(3), np.zeros(3))  # the reference of the last compute (x_ref [m], xd_ref [m/s])
         self._j = np.zeros((3, self.model.n))
 
     @property
@@ -82,10 +83,11 @@ class CartesianPD:
         j = jac[:3]
         xd = j @ dq
         self.x = x
+        self.target = (x_ref, xd_ref)
         self.damping_power = float(xd @ (self.kd * xd))
         self._j = j
         return j.T @ (self.kp * (x_ref - x) + self.kd * (xd_ref - xd))
 
 
 register(ControllerPlugin("cartesian_pd", CartesianPDConfig, CartesianPD.from_config,
-                          provides=("damping_power", "damping_matrix")))
+                          provides=("damping_power", "damping_matrix", "target")))

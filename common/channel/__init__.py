@@ -69,9 +69,10 @@ class RobotSide(Protocol):
     def receive(self, value: np.ndarray, e_in: float) -> None:
         """The newest command's vector, shape (n,), and the cloud's cumulative input energy [J]."""
 
-    def step(self, dq: np.ndarray, tau_bounds: tuple[np.ndarray, np.ndarray] | None
+    def step(self, dq: np.ndarray, tau_bounds: tuple[np.ndarray, np.ndarray] | None, q: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
-        """(the torque to apply without gravity [N·m], the state packet's vector), shapes (n,)."""
+        """(the torque to apply without gravity [N·m], the state packet's vector), shapes (n,), at joints q [rad]
+        and dq [rad/s]."""
 
     def idle(self, dq: np.ndarray) -> np.ndarray:
         """The state packet's vector outside ``active`` (the robot applies only local damping)."""
@@ -121,4 +122,4 @@ def register(scheme: Scheme) -> Scheme:
     return scheme
 
 
-from common.channel import energy, wave  # noqa: E402,F401  (the bundled schemes register themselves)
+from common.channel import energy, setpoint, wave  # noqa: E402,F401  (the bundled schemes register themselves)

@@ -57,7 +57,7 @@ class EnergyRobotSide:
         self.tau_d = value
         self.port.receive_peer_energy(e_in)
 
-    def step(self, dq: np.ndarray, tau_bounds: tuple[np.ndarray, np.ndarray] | None
+    def step(self, dq: np.ndarray, tau_bounds: tuple[np.ndarray, np.ndarray] | None, q: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
         port = self.port
         port.add_shortage((self.shortage_weights * dq).dot(dq))

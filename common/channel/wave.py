@@ -47,13 +47,14 @@ class WaveConfig:
         if not 0.0 <= self.delay_rate_bound < 1.0:
             raise ConfigError(f"delay_rate_bound = {self.delay_rate_bound} must lie in [0, 1) (Remark 1)")
 
-    @property
-    def needs_start_inertia(self) -> bool:
-        """Its impedance is computed from the joints' inertias at the start pose (:meth:`with_start_inertia`)."""
-        return self.impedance == "auto"
+    def resolved(self, scenario) -> "WaveConfig":
+        """This config for ``scenario`` (a common.config.scenario.Scenario): with impedance = auto, the joints'
+        inertias M_ii [kg·m²] at the start pose, from the robot's scene as MuJoCo starts it."""
+        if self.impedance != "auto":
+            return self
+        from common.physics.mujoco_plant import MujocoPlant
 
-    def with_start_inertia(self, inertia: np.ndarray) -> "WaveConfig":
-        """This config with the joints' inertias M_ii [kg·m²], shape (n,), at the start pose."""
+        inertia = MujocoPlant.from_scenario(scenario).joint_inertia()
         return dataclasses.replace(self, joint_inertia=tuple(float(m) for m in inertia))
 
     def wave_impedance(self, n: int) -> np.ndarray:
@@ -61,7 +62,7 @@ class WaveConfig:
         if self.impedance == "auto":
             if len(self.joint_inertia) != n:
                 raise LocalError(f"tdpa.wave.impedance = auto needs the {n} joints' inertias, got "
-                                 f"{len(self.joint_inertia)} (Scenario fills them in at load)")
+                                 f"{len(self.joint_inertia)} (resolved when the scenario loads)")
             return self.b[0] * np.sqrt(np.asarray(self.joint_inertia))
         if len(self.b) not in (1, n):
             raise ConfigError(f"tdpa.wave.b needs 1 or {n} values, got {len(self.b)}")
@@ -90,7 +91,7 @@ class WaveRobotSide:
         self.wave_v = value
         self.port.receive_peer_energy(e_in)
 
-    def step(self, dq: np.ndarray, tau_bounds: tuple[np.ndarray, np.ndarray] | None
+    def step(self, dq: np.ndarray, tau_bounds: tuple[np.ndarray, np.ndarray] | None, q: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
         port = self.port
         v = port.draw(self.wave_v)

@@ -75,6 +75,8 @@ def _plugin_tables(paths: tuple[str, ...], config: type, when: str) -> list[Tabl
     """A plugin's keys at ``paths`` (under the condition ``when``), then each table it nests ([teleop.tracker.ppc])."""
     hints = typing.get_type_hints(config)
     fields = [f for f in dataclasses.fields(config) if not f.metadata.get("derived")]  # derived: not a key
+    if not fields:  # a plugin without keys (the setpoint scheme) has no table
+        return []
     nested = [f for f in fields if dataclasses.is_dataclass(hints[f.name])]
     out = [Table(paths, False, config, tuple(f for f in fields if f not in nested),
                  (inspect.cleandoc(config.__doc__),), when)]

@@ -80,19 +80,19 @@ def load_scenario(name_or_path: str, *, variant: str | None = None, overrides: l
             _set(tree, key, value)
     if seed is not None:
         _set(tree, ["scenario", "seed"], seed)
-    scenario = with_start_inertia(dataclasses.replace(build(Scenario, tree), source=str(path)))
+    scenario = resolve_scheme(dataclasses.replace(build(Scenario, tree), source=str(path)))
     scenario.check_models()
     return scenario
 
 
-def with_start_inertia(scenario: Scenario) -> Scenario:
-    """``scenario`` with its selected channel scheme's joint inertias at the start pose filled in, if the scheme
-    asks for them (the wave scheme's ``impedance = auto``): from the robot's scene, as MuJoCo starts it."""
+def resolve_scheme(scenario: Scenario) -> Scenario:
+    """``scenario`` with its selected channel scheme's config resolved against it, if the scheme asks
+    (``resolved(scenario)``: the wave scheme's joint inertias for ``impedance = auto``, the setpoint scheme's
+    model and controller)."""
     own = scenario.tdpa.own
-    if not getattr(own, "needs_start_inertia", False):
+    resolve = getattr(own, "resolved", None)
+    if resolve is None:
         return scenario
-    from common.physics.mujoco_plant import MujocoPlant
-
-    own = own.with_start_inertia(MujocoPlant.from_scenario(scenario).joint_inertia())
+    own = resolve(scenario)
     params = tuple((name, own if name == scenario.tdpa.scheme else cfg) for name, cfg in scenario.tdpa.params)
     return dataclasses.replace(scenario, tdpa=dataclasses.replace(scenario.tdpa, params=params))

@@ -46,7 +46,8 @@ class TdpaSection:
 
     scheme: str = field(default="energy", metadata=doc(
         "—", one_of(SCHEMES), '"energy": the first paper\'s TDPA; "wave": wave variables with the wave-domain '
-        "PO/PC of the second paper (common/channel/wave_port.py)."))
+        "PO/PC of the second paper (common/channel/wave_port.py); \"setpoint\": no TDPA, the cloud sends only its "
+        "reference and the robot runs [controller] itself (common/channel/setpoint.py)."))
     enabled: bool = field(default=True, metadata=doc("—", "true, false", "PO/PC active; false: observe only."))
     drift_compensation: bool = field(default=True, metadata=doc(
         "—", "true, false", "Drift compensation (eq. 20), in the energy scheme by the method tdpa.energy.drift; "

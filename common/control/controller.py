@@ -50,7 +50,14 @@ class DampingMatrix(Protocol):
     damping_matrix: np.ndarray
 
 
-CAPABILITIES: dict[str, type] = {"damping_power": DampingPower, "damping_matrix": DampingMatrix}
+class Target(Protocol):
+    """Capability ``target``: the tool reference of its last compute, (x_ref [m], xd_ref [m/s]), shape (3,) each
+    (the setpoint scheme sends it to the robot)."""
+
+    target: tuple[np.ndarray, np.ndarray]
+
+
+CAPABILITIES: dict[str, type] = {"damping_power": DampingPower, "damping_matrix": DampingMatrix, "target": Target}
 
 
 @dataclass(frozen=True)
