@@ -80,7 +80,6 @@ class WaveRobotSide:
     def __init__(self, port: WavePort, b: np.ndarray, *, rate_aware: bool = False) -> None:
         self.port = port
         self.bounds = "command" if rate_aware else "torque"  # the box it asks the plant for (RobotSide.bounds)
-        self.rate_aware = rate_aware
         self.b = b
         self.sqrt2b = np.sqrt(2.0 * b)
         self.wave_v = np.zeros(b.shape[0])  # the last received wave
@@ -97,7 +96,7 @@ class WaveRobotSide:
         v = port.draw(self.wave_v)
         self.tau_d = -self.b * dq - self.sqrt2b * self.wave_v
         tau_r = -self.b * dq - self.sqrt2b * v
-        if self.rate_aware and tau_bounds is not None:
+        if self.bounds == "command" and tau_bounds is not None:
             applied = np.minimum(np.maximum(tau_r, tau_bounds[0]), tau_bounds[1])
             if (applied != tau_r).any():  # the motors cannot follow: book and answer the wave they deliver
                 delivered = -(applied + self.b * dq) / self.sqrt2b
