@@ -59,14 +59,18 @@ def test_the_controller_tracks_ahead_while_the_log_keeps_the_task() -> None:
     assert ahead.summary["mse_m2"] < 0.85 * plain.summary["mse_m2"]  # (measured: 0.75)
 
 
+def _long_delay(preset: str, *sets: str):
+    """fr3-circle in the long-delay variant for 6 s under the delay ``preset``, 3 % loss each way."""
+    spec = f"preset {preset} loss 3%"
+    return load_scenario("fr3-circle", variant="long-delay", overrides=[
+        "scenario.duration_s=6", "scenario.evaluation_start_s=2", *sets,
+        f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}"])
+
+
 @pytest.mark.parametrize("gain", [1.0, 3.0])
 def test_any_preview_keeps_the_channel_passive_under_a_varying_delay(gain: float) -> None:
     """The preview moves only the controller's reference: a wrong one (3 times the delay) leaves the TDPA passive."""
-    spec = "preset 200±100ms loss 3%"
-    sc = load_scenario("fr3-circle", variant="long-delay", overrides=[
-        "scenario.duration_s=6", "scenario.evaluation_start_s=2", f"tdpa.preview_gain={gain}",
-        f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}"])
-    s = simulate(sc).summary
+    s = simulate(_long_delay("200±100ms", f"tdpa.preview_gain={gain}")).summary
     assert s["stable"] and s["passivity_ok"] and s["energy_obs_min_J"] >= -1e-9
 
 
@@ -109,20 +113,13 @@ def test_the_command_box_is_what_the_plant_applies() -> None:
     assert 50 < clipped < 200
 
 
-def _sine(*sets: str, seconds: float = 6.0):
-    spec = "preset 100±50ms loss 3%"
-    return load_scenario("fr3-circle", variant="long-delay", overrides=[
-        f"scenario.duration_s={seconds}", "scenario.evaluation_start_s=2", *sets,
-        f"netem.up={{spec = '{spec}'}}", f"netem.down={{spec = '{spec}'}}"])
-
-
 def test_a_rate_aware_robot_books_the_torque_its_motors_apply() -> None:
     """With it the plant never changes what the robot commands, so the books are the applied torques' and the
     margin recomputed with them stays >= 0; without it the rate limiter releases energy the books miss."""
-    aware = simulate(_sine()).summary
+    aware = simulate(_long_delay("100±50ms")).summary
     assert aware["stable"] and aware["passivity_ok"]
     assert aware["robot"]["limiter_energy_min_J"] >= -1e-12 and aware["energy_applied_min_J"] >= -1e-9
-    blind = simulate(_sine("tdpa.wave.rate_aware=false")).summary
+    blind = simulate(_long_delay("100±50ms", "tdpa.wave.rate_aware=false")).summary
     assert blind["passivity_ok"] and blind["energy_applied_min_J"] < -0.01
 
 
