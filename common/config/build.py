@@ -62,11 +62,16 @@ def build(cls: type, data: Mapping[str, Any], *, prefix: str = "") -> Any:
     return _build_fields(cls, data, prefix=prefix)
 
 
-def _keys(cls: type) -> list[str]:
-    """The keys of a table of ``cls``: its fields but ``source``, the plugins' (built by from_table) and the derived
-    ones (filled in when the scenario loads, e.g. the wave scheme's joint inertias)."""
-    return [f.name for f in dataclasses.fields(cls) if f.name != "source" and not f.metadata.get("plugins")
+def key_fields(cls: type) -> list[dataclasses.Field]:
+    """The fields of ``cls`` that are keys of its table: all but ``source``, the plugins' (built by from_table)
+    and the derived ones (filled in when the scenario loads, e.g. the wave scheme's joint inertias)."""
+    return [f for f in dataclasses.fields(cls) if f.name != "source" and not f.metadata.get("plugins")
             and not f.metadata.get("derived")]
+
+
+def _keys(cls: type) -> list[str]:
+    """The keys of a table of ``cls`` (:func:`key_fields`)."""
+    return [f.name for f in key_fields(cls)]
 
 
 def _build_fields(cls: type, data: Mapping[str, Any], *, prefix: str, **built: Any) -> Any:

@@ -14,6 +14,7 @@ import typing
 from pathlib import Path
 from typing import Any
 
+from common.config.build import key_fields
 from common.config.tdpa import VARIANT_SETTINGS, VARIANTS
 from common.config.scenario import Scenario
 
@@ -52,10 +53,7 @@ def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = F
     hints = typing.get_type_hints(cls)
     keys: list[dataclasses.Field] = []
     groups: dict[tuple[type, bool], list[str]] = {}
-    for f in dataclasses.fields(cls):
-        # source: where the scenario came from; plugins: the plugins' configs, in tables of their own
-        if f.name == "source" or f.metadata.get("plugins") or f.metadata.get("derived"):
-            continue
+    for f in key_fields(cls):  # (the plugins' configs get tables of their own, below)
         sub, sub_array = _sub_table(hints[f.name])
         if sub is None:
             keys.append(f)
@@ -74,7 +72,7 @@ def tables(cls: type = Scenario, paths: tuple[str, ...] = ("",), array: bool = F
 def _plugin_tables(paths: tuple[str, ...], config: type, when: str) -> list[Table]:
     """A plugin's keys at ``paths`` (under the condition ``when``), then each table it nests ([teleop.tracker.ppc])."""
     hints = typing.get_type_hints(config)
-    fields = [f for f in dataclasses.fields(config) if not f.metadata.get("derived")]  # derived: not a key
+    fields = key_fields(config)
     if not fields:  # a plugin without keys (the setpoint scheme) has no table
         return []
     nested = [f for f in fields if dataclasses.is_dataclass(hints[f.name])]
